@@ -27,6 +27,7 @@ from seasnake.guidance.wall_follow import (
 )
 from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
 from seasnake.physics.simulator import Plant
+from seasnake.sim.guard import LoopGuard, guarded_step
 from seasnake.world.collision import TerrainCollider
 from seasnake.world.coverage import CameraModel, CoverageMap
 from seasnake.world.raycast import RayCaster
@@ -77,6 +78,12 @@ class InspectionRun:
     coverage: np.ndarray  # (m,) fraction of the target area seen so far
     face_seen: np.ndarray  # (n_target,) per-face seen fraction at the end (heat map)
     collided: bool
+    zeta: np.ndarray | None = None  # (n, nv) body and joint velocities
+    nu_cmd: np.ndarray | None = None  # (n, 6) reference twist of the head (head frame)
+    thrust_cmd: np.ndarray | None = None  # (n, r) N, allocated
+    alloc_error: np.ndarray | None = None  # (n, 6) B u - tau
+    t_ref: np.ndarray | None = None  # (n,) s, the pattern clock (slowed by the governor)
+    stop_reason: str | None = None  # set when a guard stopped the loop (cancelled, diverged)
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -109,8 +116,11 @@ def run_inspection(
     coverage: CoverageMap,
     extra_s: float = 5.0,
     progress: Callable[[float], None] | None = None,
+    guard: LoopGuard | None = None,
 ) -> InspectionRun:
-    """Fly the camera reference ``trajectory`` (camera positions) and measure the inspection."""
+    """Fly the camera reference ``trajectory`` (camera positions) and measure the inspection.
+    ``progress(t_ref)`` is called at each monitor sample with the pattern clock; a ``guard``
+    can stop the loop early (the result then ends at the stop, ``stop_reason`` set)."""
     robot = plant.robot
     spec = robot.spec
     dt = plant.dt
@@ -195,6 +205,9 @@ def run_inspection(
     n = min(n_max, 2 * int(math.ceil((trajectory.duration_s + extra_s) / dt)) + 1)
     m = (n - 1) // monitor_every + 1
     T, Q, TH = np.zeros(n), np.zeros((n, robot.nq)), np.zeros((n, plant.thrusters.n))
+    Z, NU, THC, AE, TR = np.zeros((n, robot.nv)), np.zeros((n, 6)), np.zeros((n, plant.thrusters.n)), np.zeros((n, 6)), np.zeros(n)
+    guard_every = guard.steps(dt) if guard is not None else 0
+    stop_reason = None
     mon = {k: np.full(m, np.nan) for k in ("t", "true", "sensed", "clear", "link", "cov")}
 
     def grow(a: np.ndarray, size: int) -> np.ndarray:
@@ -206,12 +219,18 @@ def run_inspection(
     # reference governor: the pattern's clock t_ref runs slower where the shape cannot hold
     # the pattern speed (attainable share of the feed-forward wrench, re-evaluated each monitor)
     t_ref, rate = 0.0, 1.0
+    n = 0  # rows recorded
     for i in range(n_max):
         if i >= len(T):
             size = min(n_max, 2 * len(T))
             T, Q, TH = grow(T, size), grow(Q, size), grow(TH, size)
+            Z, NU, THC, AE, TR = grow(Z, size), grow(NU, size), grow(THC, size), grow(AE, size), grow(TR, size)
             mon = {k: grow(v, (size - 1) // monitor_every + 1) for k, v in mon.items()}
         t = state.t
+        if guard is not None and i % guard_every == 0:
+            stop_reason = guard.check(state)
+            if stop_reason is not None:
+                break
         if settings.wall is not None and i % sensor_every == 0 and i > 0:
             wf, reading = sense(state.q, wf, t)
             if settings.aim_solver is not None and wf.valid:
@@ -239,9 +258,11 @@ def run_inspection(
             lag = float(np.linalg.norm(e_F[:3]))
             rate = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
         tau, pst = pose_pid(pg, pst, e_F, nu_F, nu_F_d, dt, M6 @ Ad_HF, tau_ff, error_limit=settings.error_limit)
-        u = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True).thrust
+        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True)
+        u = res.thrust
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
         T[i], Q[i], TH[i] = t, state.q, plant.thrust(state)
+        Z[i], NU[i], THC[i], AE[i], TR[i] = state.zeta, Ad_HF @ nu_F_d, u, res.error, t_ref
         if i % monitor_every == 0:
             k = i // monitor_every
             Rc, pc = camera_pose(state.q, cam_offset)
@@ -252,20 +273,24 @@ def run_inspection(
             mon["sensed"][k] = reading.plane_distance_m if (reading is not None and reading.plane_valid) else np.nan
             mon["clear"][k], mon["link"][k], mon["cov"][k] = c.distance_m, c.link, coverage.coverage_fraction()
             if progress is not None:
-                progress(t)
+                progress(t_ref)
         if cur is not None:
             v_c = current_velocity_ned(settings.current, cur.speed_m_s)
             cur = current_step(settings.current, cur, dt, rng)
         n = i + 1
         if t_ref >= trajectory.duration_s + extra_s:
             break
-        state = plant.step(state, u, tau_j, v_c)
+        state, stop_reason = guarded_step(plant, state, u, tau_j, v_c)
+        if stop_reason is not None:
+            break
         t_ref += dt * rate
     T, Q, TH = T[:n], Q[:n], TH[:n]
+    Z, NU, THC, AE, TR = Z[:n], NU[:n], THC[:n], AE[:n], TR[:n]
     m = (n - 1) // monitor_every + 1
     mon = {k: v[:m] for k, v in mon.items()}
     return InspectionRun(
         t=T, q=Q, thrust=TH, t_monitor=mon["t"], standoff_true_m=mon["true"], standoff_sensed_m=mon["sensed"],
         clearance_m=mon["clear"], closest_link=mon["link"].astype(int), coverage=mon["cov"],
         face_seen=coverage.seen_fraction(), collided=collided,
+        zeta=Z, nu_cmd=NU, thrust_cmd=THC, alloc_error=AE, t_ref=TR, stop_reason=stop_reason,
     )

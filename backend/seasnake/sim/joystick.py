@@ -17,6 +17,7 @@ from seasnake.control.joint import JointGains, joint_pd
 from seasnake.control.speed import SpeedGains, SpeedPIDState, attainable_command, joystick_to_nu_cmd, speed_pid
 from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
 from seasnake.physics.simulator import Plant, State
+from seasnake.sim.guard import LoopGuard, guarded_step
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class JoystickRun:
     thrust: np.ndarray  # (n, r) produced thrust, N
     alloc_error: np.ndarray  # (n, 6) B u - tau_c
     joint_torque: np.ndarray  # (n, n_joints) N m
+    stop_reason: str | None = None  # set when the loop stopped early (cancelled, diverged)
 
     @property
     def p_n(self) -> np.ndarray:
@@ -82,9 +84,16 @@ def run_joystick(
     duration_s: float,
     settings: ClosedLoopSettings,
     q0: np.ndarray | None = None,
+    *,
+    state0: State | None = None,
+    guard: LoopGuard | None = None,
+    shape_at=None,
 ) -> JoystickRun:
     """Simulate ``duration_s`` seconds from rest at q0 (default: origin, level head, the
-    settings' shape), returning every step."""
+    settings' shape), or from ``state0`` (its time is the schedule's zero), returning every
+    step; a ``guard`` can stop the run early (the result then ends at the stop).
+    shape_at: optional t -> (n_joints,) rad, the shape the joint PD holds at segment time t
+    (a joint schedule); default the settings' fixed shape."""
     spec = plant.robot.spec
     sg = SpeedGains.from_spec(spec.control)
     jg = JointGains.from_spec(spec.control)
@@ -96,7 +105,10 @@ def run_joystick(
     qd = np.asarray(settings.q_joints_d, float)
     if q0 is None:
         q0 = plant.robot.configuration(q_joints=qd)
-    state: State = plant.initial_state(q0)
+    state: State = plant.initial_state(q0) if state0 is None else state0
+    t0 = state.t
+    guard_every = guard.steps(plant.dt) if guard is not None else 0
+    stop_reason, last = None, None
     ctrl = SpeedPIDState.initial()
     rng = np.random.default_rng(settings.seed)
     cur = CurrentState.initial(settings.current) if settings.current is not None else None
@@ -115,8 +127,15 @@ def run_joystick(
     sat_key: tuple | None = None
     nu_sat = rest
     for i in range(n):
+        if guard is not None and i % guard_every == 0:
+            stop_reason = guard.check(state)
+            if stop_reason is not None:
+                last = i
+                break
         nu = state.zeta[:6]
-        t = state.t
+        t = state.t - t0
+        if shape_at is not None:
+            qd = shape_at(t)
         nu_raw = next((v for seg, v in seg_nu if seg.t_start_s <= t < seg.t_end_s), rest)
         nu_cmd = nu_raw
         if saturate and np.any(nu_raw):
@@ -135,7 +154,7 @@ def run_joystick(
             res = allocate_bounded(B6, tau_c, u_max, alive, weights, preserve_direction=True)
             u, err = res.thrust, res.error
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
-        rec["t"][i] = state.t
+        rec["t"][i] = t
         rec["q"][i] = state.q
         rec["zeta"][i] = state.zeta
         rec["nu_cmd"][i] = nu_cmd
@@ -148,5 +167,10 @@ def run_joystick(
             v_c_n = current_velocity_ned(settings.current, cur.speed_m_s)
             cur = current_step(settings.current, cur, plant.dt, rng)
         if i < n - 1:
-            state = plant.step(state, u, tau_j, v_c_n)
-    return JoystickRun(**rec)
+            state, stop_reason = guarded_step(plant, state, u, tau_j, v_c_n)
+            if stop_reason is not None:
+                last = i + 1
+                break
+    if last is not None:
+        rec = {k: v[:last] for k, v in rec.items()}
+    return JoystickRun(**rec, stop_reason=stop_reason)
