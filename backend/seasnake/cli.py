@@ -1,5 +1,5 @@
-"""The ``seasnake`` command: ``validate``, ``bench`` and ``mission check|schema`` (``serve`` and
-``run`` arrive with the server and mission-runner issues)."""
+"""The ``seasnake`` command: ``serve``, ``run``, ``validate``, ``bench`` and
+``mission check|schema|export|from-geojson``."""
 
 from __future__ import annotations
 
@@ -59,9 +59,169 @@ def _mission_schema(args: argparse.Namespace) -> int:
     return 0
 
 
+class _ProgressBar:
+    """One status line on stderr, redrawn in place: fraction, simulated time, ETA."""
+
+    def __init__(self, stream=sys.stderr, width: int = 30):
+        self.stream, self.width, self.last = stream, width, 0.0
+
+    def __call__(self, p) -> None:
+        import time
+
+        now = time.monotonic()
+        if now - self.last < 0.25 and p.fraction < 1.0:
+            return
+        self.last = now
+        n = int(round(self.width * p.fraction))
+        eta = "--" if p.eta_s is None else f"{p.eta_s:5.0f} s"
+        self.stream.write(
+            f"\r[{'#' * n}{'.' * (self.width - n)}] {100 * p.fraction:5.1f}%  sim {p.sim_time_s:7.1f} s  "
+            f"segment {p.segment + 1}/{p.n_segments}  ETA {eta} "
+        )
+        self.stream.flush()
+
+    def done(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from seasnake.errors import SeasnakeError
+    from seasnake.mission.outputs import write_run_outputs
+    from seasnake.mission.runner import resolve_terrain, run_mission
+    from seasnake.mission.spec import MissionError, load_mission
+
+    try:
+        spec = load_mission(args.mission)
+        if args.terrain is not None:
+            spec = spec.model_copy(update={"terrain": str(Path(args.terrain).resolve())})
+        base = Path(args.mission).resolve().parent
+        world = resolve_terrain(spec, base)
+    except (MissionError, SeasnakeError) as exc:
+        print(f"seasnake run: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("runs") / Path(args.mission).stem
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())  # Ctrl-C: cancel, keep the data
+    bar = _ProgressBar()
+    print(f"seasnake run: {spec.name!r} ({len(spec.segments)} segments), outputs in {out}", file=sys.stderr)
+    try:
+        result = run_mission(spec, world=world, base_dir=base, progress=bar, cancel=stop.is_set)
+    except SeasnakeError as exc:  # planning: nothing simulated
+        bar.done()
+        print(f"seasnake run: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    bar.done()
+    from seasnake.robot import build_model, eely500
+
+    paths = write_run_outputs(
+        result, out, robot=build_model(eely500()), terrain_mesh=world.terrain.mesh if world.terrain else None, spec=spec,
+        progress=lambda m: print(f"  writing {m}", file=sys.stderr),
+    )
+    s = result.summary
+    rows = [
+        ("status", s["status"] + (f" ({s['reason']})" if s["reason"] else "")),
+        ("simulated", f"{s['duration_s']:.1f} s in {s['wall_time_s']:.1f} s ({_fmt(s['real_time_factor'])}x real time)"),
+        ("distance", f"{s['distance_m']:.1f} m"),
+        ("energy (ideal thrust power)", f"{s['energy_J'] / 3600:.1f} Wh"),
+        ("thrust impulse", f"{s['thrust_impulse_Ns']:.4g} N s"),
+        ("coverage", "-" if s["coverage"] is None else f"{100 * s['coverage']:.1f} %"),
+        ("min clearance", "-" if s["min_clearance_m"] is None else f"{s['min_clearance_m']:.2f} m"),
+        ("cross-track RMS / max", f"{_fmt(s['cross_track_rms_m'])} / {_fmt(s['cross_track_max_m'])} m"),
+        ("stand-off RMS / max", f"{_fmt(s['standoff_rms_m'])} / {_fmt(s['standoff_max_m'])} m"),
+        ("collisions", str(s["collisions"])),
+        ("saturation episodes", str(s["saturation_events"])),
+        ("warnings", str(len(s["warnings"]))),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    for w in s["warnings"]:
+        print(f"  warning: {w}")
+    print(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
+    return 0 if result.ok else 1
+
+
+def _mission_export(args: argparse.Namespace) -> int:
+    from seasnake.mission.geo import waypoints_to_geojson, waypoints_to_qgc_plan
+    from seasnake.mission.spec import MissionError, load_mission
+
+    try:
+        spec = load_mission(args.file)
+    except MissionError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    pts = [p for seg in spec.segments if seg.type == "waypoints" for p in seg.points_ned_m]
+    if not pts:
+        print(f"{args.file}: no waypoints segment to export", file=sys.stderr)
+        return 2
+    if spec.geodetic_origin is None:
+        print(f"{args.file}: geodetic_origin: needed to export geodetic waypoints, the mission has none", file=sys.stderr)
+        return 2
+    import numpy as np
+
+    P = np.asarray(pts, float)
+    if args.geojson:
+        Path(args.geojson).write_text(json.dumps(waypoints_to_geojson(P, spec.geodetic_origin, name=spec.name), indent=2))
+    if args.plan:
+        Path(args.plan).write_text(json.dumps(waypoints_to_qgc_plan(P, spec.geodetic_origin), indent=2))
+    print(f"{args.file}: exported {len(P)} waypoints")
+    return 0
+
+
+def _mission_from_geojson(args: argparse.Namespace) -> int:
+    from seasnake.mission.geo import GeoError, waypoints_from_geojson
+    from seasnake.mission.spec import MissionError, dump_mission, parse_mission
+
+    try:
+        doc = json.loads(Path(args.file).read_text())
+        pts, origin = waypoints_from_geojson(doc)
+        spec = parse_mission({
+            "version": 1, "name": args.name or Path(args.file).stem, "terrain": args.terrain,
+            "geodetic_origin": origin.model_dump(),
+            "start": {"position_ned_m": [float(x) for x in pts[0]]},
+            "segments": [{"type": "waypoints", "points_ned_m": pts.tolist(), "speed_m_s": args.speed}],
+        }, source=args.file)
+    except (OSError, json.JSONDecodeError, GeoError, MissionError) as exc:
+        print(f"{args.file}: {exc}", file=sys.stderr)
+        return 2
+    print(dump_mission(spec, "yaml"), end="")
+    return 0
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from seasnake.server.serve import serve
+
+    return int(serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir) or 0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="seasnake", description="Underwater snake robot mission planner and simulator")
     sub = p.add_subparsers(dest="command", required=True)
+    sv = sub.add_parser("serve", help="the web app: REST API, dashboard and 3D viewer (loopback by default)")
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000, help="HTTP port of the API and dashboard (default 8000)")
+    sv.add_argument("--viewer-port", type=int, default=8080, help="port of the viser 3D viewer (default 8080)")
+    sv.add_argument("--data-dir", default=None, help="store folder (SQLite + files)")
+    sv.set_defaults(func=_serve)
+    r = sub.add_parser("run", help="simulate a mission file; writes the recording, exports, summary and plots")
+    r.add_argument("mission", help="mission file (YAML or JSON)")
+    r.add_argument("--terrain", default=None, help="terrain mesh to use instead of the mission's")
+    r.add_argument("--out", default=None, help="output folder (default runs/<mission name>)")
+    r.set_defaults(func=_run)
     v = sub.add_parser("validate", help="run the thesis case studies and write docs/validation.md")
     v.add_argument("--out", default="docs", help="output folder (default: docs)")
     v.set_defaults(func=_validate)
@@ -77,6 +237,17 @@ def build_parser() -> argparse.ArgumentParser:
     mc.set_defaults(func=_mission_check)
     ms = msub.add_parser("schema", help="print the mission JSON Schema")
     ms.set_defaults(func=_mission_schema)
+    me = msub.add_parser("export", help="export a mission's waypoints as GeoJSON and/or a QGroundControl .plan")
+    me.add_argument("file")
+    me.add_argument("--geojson", default=None, help="GeoJSON output file")
+    me.add_argument("--plan", default=None, help="QGroundControl .plan output file")
+    me.set_defaults(func=_mission_export)
+    mg = msub.add_parser("from-geojson", help="print a waypoints mission (YAML) from a GeoJSON LineString/Points file")
+    mg.add_argument("file")
+    mg.add_argument("--terrain", default=None)
+    mg.add_argument("--name", default=None)
+    mg.add_argument("--speed", type=float, default=0.5, help="cruise speed, m/s")
+    mg.set_defaults(func=_mission_from_geojson)
     return p
 
 

@@ -186,6 +186,7 @@ def write_atomic(path: Path, content: bytes) -> Path:
             f.write(content)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are meant to be read by others
         os.replace(tmp, path)
     except BaseException:
         try:
