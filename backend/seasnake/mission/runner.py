@@ -64,6 +64,7 @@ class RunnerSettings:
     waypoint_time_factor: float = 3.0
     saturation_share: float = 0.25
     saturation_merge_s: float = 10.0  # saturation episodes closer than this are one event
+    divergence_speed_m_s: float = 20.0  # a head speed beyond this ends the run as diverged
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,7 @@ class World:
         hits = self.caster().first_hits(P, up)
         out = np.zeros(len(P), bool)
         ok = hits.face >= 0
-        out[ok] = self.mesh.face_normals[hits.face[ok], 2] > 0.0
+        out[ok] = self.mesh.face_normals[hits.face[ok], 2] < 0.0  # ray (0, 0, -1) . n > 0
         return out
 
     def seabed_depth(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -221,6 +222,8 @@ def _plan_transit(spec, seg, name, robot, world):
         raise MissionRunError(f"{name}: a transit plans around a terrain; the mission names none")
     g = seg.goal
     goal = np.array([*g.position_ned_m, math.radians(g.yaw_deg), math.radians(g.pitch_deg)])
+    if world.inside(goal[None, :3])[0]:
+        raise GuidanceError(name, "goal.position_ned_m", g.position_ned_m, "inside the terrain")
     return 0.0, np.array([g.position_ned_m]), {"goal": goal}  # duration known once planned
 
 
@@ -670,7 +673,7 @@ def run_mission(
             progress(Progress(frac, seg_now["t0"] + t_seg, eta, k, len(plan.segments)))
         return bool(cancel()) if cancel is not None else False
 
-    guard = LoopGuard(poll=poll, every_s=settings.monitor_period_s)
+    guard = LoopGuard(poll=poll, every_s=settings.monitor_period_s, max_speed_m_s=settings.divergence_speed_m_s)
     ctx = _Context(spec, robot, plant, world, _current(spec), settings, guard, _shape_schedule(spec, robot),
                    lambda t_ref: seg_now.__setitem__("t_ref", t_ref))
     pose = spec.start

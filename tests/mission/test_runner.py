@@ -1,0 +1,184 @@
+"""The mission runner: planning before simulation, determinism, cancel, failure with the data
+kept, continuity between segments, and the Recording's columns and units."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from seasnake.guidance.errors import GuidanceError
+from seasnake.mission.recording import COLUMNS, Recording, RecordingError
+from seasnake.mission.runner import MissionRunError, RunnerSettings, resolve_terrain, run_mission
+from seasnake.mission.spec import parse_mission
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def mission(**kw):
+    doc = {"version": 1, "name": "test", "start": {"position_ned_m": [0.0, 0.0, 20.0]}, "seed": 1}
+    doc.update(kw)
+    return parse_mission(doc)
+
+
+WAYPOINTS = dict(
+    current={"speed_m_s": 0.1, "std_m_s": 0.05, "time_constant_s": 20.0, "direction_horizontal_deg": 90.0},
+    segments=[{"type": "waypoints", "points_ned_m": [[0, 0, 20], [12, 0, 20], [12, 6, 21]], "speed_m_s": 0.4}],
+)
+
+
+@pytest.fixture(scope="module")
+def waypoint_run(robot):
+    return run_mission(mission(**WAYPOINTS), robot=robot)
+
+
+def test_same_seed_gives_an_identical_recording(robot, waypoint_run):
+    again = run_mission(mission(**WAYPOINTS), robot=robot)
+    assert again.status == waypoint_run.status == "completed"
+    for c in COLUMNS:
+        np.testing.assert_array_equal(again.recording[c.name], waypoint_run.recording[c.name], err_msg=c.name)
+    other = run_mission(mission(**{**WAYPOINTS, "seed": 2}), robot=robot)
+    assert not np.array_equal(other.recording["p_n"][-50:], waypoint_run.recording["p_n"][-50:])
+
+
+def test_recording_has_every_column_with_units_and_round_trips(tmp_path, waypoint_run):
+    rec = waypoint_run.recording
+    assert [c.name for c in rec.columns] == [c.name for c in COLUMNS]
+    n = len(rec)
+    assert n > 100
+    # the record period, and the segment's last state kept as the last row
+    assert np.allclose(np.diff(rec.t)[:-1], 0.2, atol=1e-9) and 0 < np.diff(rec.t)[-1] <= 0.2 + 1e-9
+    assert rec["thrust"].shape == (n, 12) and rec["q_joints"].shape == (n, 8)
+    assert np.allclose(np.linalg.norm(rec["quat_nb"], axis=1), 1.0, atol=1e-9)
+    units = {name: unit for name, unit, _ in rec.flat()}
+    assert units["p_n.e"] == "m" and units["nu_ang.r"] == "rad/s" and units["thrust.t7"] == "N"
+    # the path was followed: the last row is near the last waypoint, cross-track was measured
+    assert np.linalg.norm(rec["p_n"][-1] - [12, 6, 21]) < 3.5
+    assert np.isfinite(rec["cross_track"]).all()
+    assert np.isnan(rec["standoff_error"]).all()  # not a wall segment: NaN, never 0
+    back = Recording.load_npz(rec.save_npz(tmp_path / "r.npz"))
+    for c in COLUMNS:
+        np.testing.assert_array_equal(back[c.name], rec[c.name])
+    assert back.summary == rec.summary and back.events == rec.events and back.meta == rec.meta
+
+
+def test_summary_figures_follow_from_the_recording(waypoint_run):
+    s, rec = waypoint_run.summary, waypoint_run.recording
+    assert s["duration_s"] == pytest.approx(rec.t[-1])
+    path = np.sum(np.linalg.norm(np.diff(rec["p_n"], axis=0), axis=1))
+    assert s["distance_m"] == pytest.approx(path)
+    assert 12 + 6 - 2 * 3 < s["distance_m"] < 12 + 6.1 + 4  # the legs' length, less the acceptance circles
+    ct = rec["cross_track"]
+    assert s["cross_track_rms_m"] == pytest.approx(math.sqrt(np.mean(ct**2)))
+    assert s["energy_J"] > 0 and s["thrust_impulse_Ns"] > 0
+    assert s["collisions"] == 0 and s["min_clearance_m"] is None  # no terrain
+    kinds = [e.kind for e in rec.events]
+    assert kinds[0] == "segment_start" and kinds[-1] == "segment_end"
+
+
+def test_cancel_keeps_what_was_recorded(robot):
+    seen = []
+
+    def progress(p):
+        seen.append(p)
+
+    spec = mission(segments=[{"type": "joystick", "duration_s": 60.0, "schedule": [{"t_start_s": 0, "t_end_s": 60, "surge": 1.0}]}])
+    res = run_mission(spec, robot=robot, progress=progress, cancel=lambda: bool(seen) and seen[-1].sim_time_s >= 10.0)
+    assert res.status == "cancelled" and res.reason == "cancelled"
+    assert 10.0 <= res.last_good_time_s <= 11.0
+    assert res.recording.t[-1] == res.last_good_time_s
+    assert res.recording.events[-1].kind == "cancelled"
+    assert all(0.0 <= p.fraction <= 1.0 for p in seen)
+    assert [p.fraction for p in seen] == sorted(p.fraction for p in seen)
+
+
+def test_a_failing_segment_ends_the_run_as_failed_with_the_data_so_far(robot):
+    """The first segment ends 1 m above the seabed; the transit that follows keeps a 1.5 m
+    margin, so its start (known only once the first segment has flown) is invalid: status
+    failed, the reason names the segment, the first segment's data is kept."""
+    spec = parse_mission({
+        "version": 1, "terrain": "terrain/pipeline.ply", "start": {"position_ned_m": [-20.0, -5.0, 19.0]},
+        "segments": [
+            {"type": "joystick", "duration_s": 8.0, "schedule": [{"t_start_s": 0, "t_end_s": 8, "surge": 0.5}]},
+            {"type": "transit", "goal": {"position_ned_m": [0.0, -5.0, 15.0]}, "margin_m": 1.5, "time_limit_s": 1.0},
+        ],
+    })
+    res = run_mission(spec, robot=robot, base_dir=REPO)
+    assert res.status == "failed"
+    assert res.reason.startswith("segments[1] (transit)") and "start" in res.reason
+    assert res.last_good_time_s == pytest.approx(8.0)
+    assert set(res.recording["segment"]) == {0.0}
+    assert res.summary["status"] == "failed" and res.summary["reason"] == res.reason
+
+
+def test_divergence_is_a_failure_with_the_last_good_time(robot):
+    """The guard's divergence limit (here set below what full surge reaches) stops the loop."""
+    spec = mission(segments=[{"type": "joystick", "duration_s": 30.0, "schedule": [{"t_start_s": 0, "t_end_s": 30, "surge": 1.0}]}])
+    from seasnake.mission import runner
+
+    res = runner.run_mission(spec, robot=robot, settings=RunnerSettings(divergence_speed_m_s=0.3))
+    assert res.status == "failed" and "diverged" in res.reason
+    assert 0.0 < res.last_good_time_s < 30.0
+    assert np.linalg.norm(res.recording["nu_lin"][-1]) <= 0.3 + 0.1
+
+
+def test_segments_continue_from_the_previous_state_and_joint_schedule_applies(robot):
+    spec = mission(
+        joint_schedule=[{"time_s": 10.0, "shape": [0, 30, 0, 0, 0, 0, 0, 0]}],
+        segments=[
+            {"type": "joystick", "duration_s": 8.0, "schedule": [{"t_start_s": 0, "t_end_s": 8, "surge": 1.0}]},
+            {"type": "joystick", "duration_s": 12.0},
+        ],
+    )
+    rec = run_mission(spec, robot=robot).recording
+    seg = rec["segment"]
+    k = int(np.argmax(seg == 1))
+    # no jump at the join: position continuous, velocity carried over (still moving)
+    assert np.linalg.norm(rec["p_n"][k] - rec["p_n"][k - 1]) < 0.05
+    assert rec["nu_lin"][k, 0] > 0.2
+    # joint 1 yaw goes to 30 deg after t = 10 s (the joint PD tracks the schedule)
+    assert abs(rec["q_joints"][rec.t < 9.5, 1]).max() < math.radians(1.0)
+    assert rec["q_joints"][-1, 1] == pytest.approx(math.radians(30.0), abs=math.radians(1.5))
+
+
+def test_bad_segments_are_rejected_before_simulation(robot):
+    called = []
+    # a waypoint inside the seabed of the pipeline terrain
+    spec = parse_mission({
+        "version": 1, "terrain": "terrain/pipeline.ply",
+        "segments": [{"type": "waypoints", "points_ned_m": [[-20, -5, 15], [-10, -5, 22]]}],
+    })
+    with pytest.raises(GuidanceError) as exc:
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    assert "segments[0] (waypoints): leg[0]" in str(exc.value) and "inside the terrain" in str(exc.value)
+    # a transit goal below the seabed (no collision there: the robot would be buried, not touching)
+    spec = parse_mission({
+        "version": 1, "terrain": "terrain/pipeline.ply",
+        "segments": [{"type": "transit", "goal": {"position_ned_m": [0.0, 0.0, 25.0]}}],
+    })
+    with pytest.raises(GuidanceError, match=r"segments\[0\] \(transit\).*goal.position_ned_m.*inside the terrain"):
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    # wall mapping on a terrain without a wall
+    spec = parse_mission({"version": 1, "terrain": "terrain/pipeline.ply", "segments": [{"type": "wall_mapping"}]})
+    with pytest.raises(MissionRunError, match=r"segments\[0\] \(wall_mapping\).*sidecar"):
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    # a lawnmower area narrower than one line spacing
+    spec = parse_mission({
+        "version": 1, "terrain": "terrain/pipeline.ply",
+        "segments": [{"type": "lawnmower", "polygon_ne_m": [[0, 0], [10, 0], [10, 0.5], [0, 0.5]], "altitude_m": 3.0}],
+    })
+    with pytest.raises(GuidanceError, match=r"segments\[0\] \(lawnmower\)"):
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    # a missing terrain file names the field
+    spec = parse_mission({"version": 1, "terrain": "no/such.ply", "segments": [{"type": "joystick", "duration_s": 1}]})
+    with pytest.raises(MissionRunError, match="terrain: file 'no/such.ply' not found"):
+        resolve_terrain(spec, REPO)
+    assert called == []  # nothing was simulated
+
+
+def test_recording_rejects_inconsistent_columns():
+    n = 3
+    data = {c.name: np.zeros((n,) if not c.components else (n, c.width)) for c in COLUMNS}
+    data["thrust"] = np.zeros((n, 11))
+    with pytest.raises(RecordingError, match="'thrust'"):
+        Recording(data)
