@@ -154,7 +154,7 @@ def test_bad_segments_are_rejected_before_simulation(robot):
     # a transit goal below the seabed (no collision there: the robot would be buried, not touching)
     spec = parse_mission({
         "version": 1, "terrain": "terrain/pipeline.ply",
-        "segments": [{"type": "transit", "goal": {"position_ned_m": [0.0, 0.0, 25.0]}}],
+        "segments": [{"type": "transit", "goal": {"position_ned_m": [-20.0, 10.0, 25.0]}}],
     })
     with pytest.raises(GuidanceError, match=r"segments\[0\] \(transit\).*goal.position_ned_m.*inside the terrain"):
         run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
