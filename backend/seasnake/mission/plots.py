@@ -59,7 +59,7 @@ def _segment_lines(ax, recording: Recording) -> None:
 
 
 def _no_data(ax, what: str) -> None:
-    ax.text(0.5, 0.5, f"no {what} recorded", transform=ax.transAxes, ha="center", va="center", color="0.4")
+    ax.text(0.5, 0.5, f"no {what} recorded", transform=ax.transAxes, ha="center", va="center", color="0.4", bbox={"facecolor": "white", "edgecolor": "none"}, zorder=5)
 
 
 def _time_plot(ax, recording: Recording, series: list[tuple[np.ndarray, str, dict]], ylabel: str, what: str) -> None:
