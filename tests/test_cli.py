@@ -53,3 +53,34 @@ def test_mission_check_and_schema(tmp_path):
     assert "segments.0.lawnmower.altitude_m" in res.stderr
     res = seasnake("mission", "schema")
     assert res.returncode == 0 and json.loads(res.stdout)["title"].startswith("seasnake mission")
+
+
+def test_run_writes_recording_exports_summary_and_plots(tmp_path):
+    from pathlib import Path
+
+    from seasnake.mission.recording import Recording
+
+    repo = Path(__file__).resolve().parents[1]
+    out = tmp_path / "out"
+    res = seasnake("run", str(repo / "missions" / "thesis_straight_sway.yaml"), "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "status" in res.stdout and "completed" in res.stdout
+    assert "%" in res.stderr  # the progress bar
+    names = {p.name for p in out.iterdir()}
+    assert {"recording.npz", "recording.csv", "events.csv", "recording.mcap", "summary.json"} <= names
+    assert {"track.png", "errors.png", "thrust.png", "coverage.png", "clearance.png"} <= names
+    summary = json.loads((out / "summary.json").read_text())
+    rec = Recording.load_npz(out / "recording.npz")
+    assert summary["status"] == "completed" and summary["duration_s"] == rec.t[-1]
+    header = (out / "recording.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t [s]", "segment [1]", "p_n.n [m]"]
+    assert len(header) == len(rec.flat())
+
+
+def test_run_rejects_a_bad_mission_before_simulating(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("version: 1\nterrain: nowhere.ply\nsegments:\n  - type: joystick\n    duration_s: 5\n")
+    res = seasnake("run", str(bad), "--out", str(tmp_path / "o"))
+    assert res.returncode == 2
+    assert "terrain: file 'nowhere.ply' not found" in res.stderr
+    assert not (tmp_path / "o").exists()
