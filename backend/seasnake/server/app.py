@@ -1,0 +1,235 @@
+"""The FastAPI app: REST under /api (OpenAPI at /docs), the dashboard (``frontend/``) at /.
+
+``create_app(data_dir, ...)`` builds the app; its lifespan owns the resources, in this order:
+the Store (one per data directory; seeded with the example terrains and missions on the first
+start), the RunWorker (runs in child processes), and the viser Viewer when ``viewer_port`` is
+set. On exit they are closed in reverse order; runs still going are left for the next start to
+show as interrupted.
+
+Errors are JSON ``{"detail": {"message", "problems": [{"path", "message", "value"}], "error"}}``
+with 400 (bad input: mission field, terrain check), 404, 409 (conflict), 413 (too large),
+415 (content type), 422 (request shape).
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+import seasnake
+from seasnake.errors import SeasnakeError
+from seasnake.mission.spec import MissionError
+from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
+from seasnake.server.routers import health, missions, runs, terrains
+from seasnake.server.routers.deps import Settings, detail
+from seasnake.server.worker import RunWorker
+from seasnake.world.terrain import TerrainError
+
+log = logging.getLogger("seasnake.server")
+
+REPO_DIR = Path(__file__).resolve().parents[3]
+FRONTEND_DIR = REPO_DIR / "frontend"
+MAX_MISSION_BYTES = 1 * 2**20
+UPLOAD_PATH = "/api/terrains"
+_MULTIPART_OVERHEAD = 64 * 1024  # form fields and part headers besides the file itself
+
+
+class BodyLimit:
+    """ASGI middleware: a terrain upload whose body is over the cap is answered 413 before it is
+    read (Content-Length), or as soon as the count passes the cap (chunked bodies), so an
+    oversized upload never reaches the disk."""
+
+    class _Over(BaseException):
+        """Past the cap. A BaseException, so the body parser's ``except Exception`` (which
+        would answer 400 "error parsing the body") lets it through to this middleware."""
+
+    def __init__(self, app, *, path: str, limit: int):
+        self.app, self.path, self.limit = app, path, limit
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "POST" or scope["path"].rstrip("/") != self.path:
+            return await self.app(scope, receive, send)
+        headers = dict(scope.get("headers") or [])
+        cl = headers.get(b"content-length")
+        if cl is not None and cl.isdigit() and int(cl) > self.limit:
+            return await self._reply(send, int(cl))
+        seen = 0
+        started = False
+
+        async def counted():
+            nonlocal seen
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > self.limit:
+                    raise BodyLimit._Over()
+            return msg
+
+        async def tracked_send(msg):
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, counted, tracked_send)
+        except BodyLimit._Over:
+            if not started:
+                await self._reply(send, seen)
+
+    async def _reply(self, send, size: int):
+        cap = self.limit - _MULTIPART_OVERHEAD
+        body = JSONResponse(
+            status_code=413,
+            content={"detail": detail(
+                f"upload: the request body ({size} bytes) is over the terrain upload cap of {cap} bytes "
+                f"({cap / 2**20:.1f} MiB)", [("file", "over the upload cap", size)], "TooLargeError")},
+        )
+        await send({"type": "http.response.start", "status": 413, "headers": body.raw_headers})
+        await send({"type": "http.response.body", "body": body.body})
+
+
+def _error_response(status: int, exc: Exception, problems: list[tuple[str, str, Any]] | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": detail(str(exc), problems, type(exc).__name__)})
+
+
+def _install_handlers(app: FastAPI) -> None:
+    @app.exception_handler(MissionError)
+    async def _mission(request: Request, exc: MissionError):
+        return _error_response(400, exc, exc.problems)
+
+    @app.exception_handler(TerrainError)
+    async def _terrain(request: Request, exc: TerrainError):
+        return _error_response(400, exc, [("file", f"failed check {exc.check!r}", exc.source)])
+
+    @app.exception_handler(NotFoundError)
+    async def _not_found(request: Request, exc: NotFoundError):
+        return _error_response(404, exc, [(exc.kind, "not found", exc.id)])
+
+    @app.exception_handler(ConflictError)
+    async def _conflict(request: Request, exc: ConflictError):
+        return _error_response(409, exc)
+
+    @app.exception_handler(TooLargeError)
+    async def _too_large(request: Request, exc: TooLargeError):
+        return _error_response(413, exc, [("file", "over the upload cap", None)])
+
+    @app.exception_handler(SeasnakeError)
+    async def _seasnake(request: Request, exc: SeasnakeError):
+        return _error_response(400, exc)
+
+    @app.exception_handler(RequestValidationError)
+    async def _request(request: Request, exc: RequestValidationError):
+        problems = [(".".join(str(p) for p in e.get("loc", ())), e.get("msg", ""), e.get("input")) for e in exc.errors()]
+        msg = "invalid request: " + "; ".join(f"{p}: {m}" for p, m, _ in problems)
+        return JSONResponse(status_code=422, content={"detail": detail(msg, problems, "RequestValidationError")})
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        d = exc.detail if isinstance(exc.detail, dict) else detail(str(exc.detail))
+        return JSONResponse(status_code=exc.status_code, content={"detail": d}, headers=getattr(exc, "headers", None))
+
+
+def _start_viewer(app: FastAPI, store: Store, worker: RunWorker, host: str, port: int):
+    """The viser viewer over the store and the worker (``backend.StoreBackend``)."""
+    from seasnake.robot import build_model, eely500
+    from seasnake.server.backend import StoreBackend
+    from seasnake.server.viewer import Viewer
+
+    robot = build_model(eely500())
+    viewer = Viewer(StoreBackend(store, worker), robot, host, port)
+    viewer.start()
+    return viewer
+
+
+def create_app(
+    data_dir: str | Path,
+    *,
+    viewer_port: int | None = 8080,
+    viewer_host: str = "127.0.0.1",
+    seed: bool = True,
+    max_workers: int = 1,
+    max_upload_bytes: int = MAX_TERRAIN_BYTES,
+    start_method: str = "forkserver",
+    plots: bool = True,
+    frontend_dir: str | Path | None = FRONTEND_DIR,
+) -> FastAPI:
+    """The seasnake API and dashboard over the data directory ``data_dir`` (created if missing).
+
+    viewer_port: port of the viser 3D viewer (None: no viewer). seed: add the example terrains
+    and missions on the first start. max_workers: runs simulated at once (the rest queue).
+    max_upload_bytes: terrain upload cap. start_method: 'forkserver' or 'spawn' for the run
+    processes. plots: write each run's PNG plots. frontend_dir: the static dashboard (None: none).
+    """
+    data_dir = Path(data_dir).expanduser()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store = Store(data_dir, terrain_dirs=[REPO_DIR])
+        worker = viewer = None
+        try:
+            if store.interrupted_at_open:
+                log.warning("runs %s were in progress when seasnake last stopped; marked interrupted",
+                            ", ".join(store.interrupted_at_open))
+            if seed and (REPO_DIR / "terrain").is_dir() and (REPO_DIR / "missions").is_dir():
+                done = store.seed_examples(REPO_DIR / "terrain", REPO_DIR / "missions")
+                if done["terrains"] or done["missions"]:
+                    log.info("seeded %s with %d example terrains and %d missions", data_dir,
+                             len(done["terrains"]), len(done["missions"]))
+            worker = RunWorker(store, max_workers=max_workers, start_method=start_method, plots=plots).start()
+            app.state.store, app.state.worker = store, worker
+            app.state.viewer = None
+            if viewer_port is not None:
+                try:
+                    viewer = _start_viewer(app, store, worker, viewer_host, viewer_port)
+                except ImportError as exc:  # the viewer module is not installed in this checkout
+                    app.state.settings.viewer_error = f"the 3D viewer is not available: {exc}"
+                    log.error(app.state.settings.viewer_error)
+                app.state.viewer = viewer
+            yield
+        finally:
+            if viewer is not None:
+                try:
+                    viewer.stop()
+                except Exception:
+                    log.exception("stopping the viewer")
+            if worker is not None:
+                worker.close()
+            store.close()
+
+    app = FastAPI(
+        title="seasnake",
+        version=seasnake.__version__,
+        description="Guidance and inspection missions for underwater snake robots: terrains, missions, runs.",
+        lifespan=lifespan,
+    )
+    app.state.settings = Settings(
+        data_dir=data_dir,
+        max_upload_bytes=int(max_upload_bytes),
+        max_mission_bytes=MAX_MISSION_BYTES,
+        viewer_port=viewer_port,
+    )
+    _install_handlers(app)
+    for r in (health.router, terrains.router, missions.router, runs.router):
+        app.include_router(r)
+
+    @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
+    async def _no_route(path: str):
+        return JSONResponse(status_code=404, content={"detail": detail(f"no API route /api/{path}", [("path", "unknown", f"/api/{path}")])})
+
+    app.add_middleware(BodyLimit, path=UPLOAD_PATH, limit=int(max_upload_bytes) + _MULTIPART_OVERHEAD)
+    if frontend_dir is not None and Path(frontend_dir).is_dir():
+        app.mount("/", StaticFiles(directory=Path(frontend_dir), html=True), name="frontend")
+    else:
+        @app.get("/", include_in_schema=False)
+        async def _no_frontend():
+            return JSONResponse({"message": f"seasnake API; no dashboard at {frontend_dir}; see /docs"})
+    return app
