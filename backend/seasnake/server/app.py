@@ -173,7 +173,11 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store = Store(data_dir, terrain_dirs=[REPO_DIR])
+        try:
+            store = Store(data_dir, terrain_dirs=[REPO_DIR])
+        except BaseException as exc:
+            app.state.startup_error = exc  # for serve(), which reports it after uvicorn gave up
+            raise
         worker = viewer = None
         try:
             if store.interrupted_at_open:
@@ -194,6 +198,10 @@ def create_app(
                     app.state.settings.viewer_error = f"the 3D viewer is not available: {exc}"
                     log.error(app.state.settings.viewer_error)
                 app.state.viewer = viewer
+        except BaseException as exc:
+            app.state.startup_error = exc
+            raise
+        else:
             yield
         finally:
             if viewer is not None:
@@ -211,6 +219,7 @@ def create_app(
         description="Guidance and inspection missions for underwater snake robots: terrains, missions, runs.",
         lifespan=lifespan,
     )
+    app.state.startup_error = None
     app.state.settings = Settings(
         data_dir=data_dir,
         max_upload_bytes=int(max_upload_bytes),

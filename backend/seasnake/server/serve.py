@@ -1,0 +1,122 @@
+"""``seasnake serve``: the dashboard and API (uvicorn) and the 3D viewer (viser) in one process.
+
+Binds loopback (127.0.0.1) unless told otherwise. Both ports are checked before anything
+starts: the API socket is bound here and handed to uvicorn (no window for another program to
+take it), the viewer port is test-bound and released just before viser binds it. A port that
+is taken fails at once with a ServeError naming it.
+
+Data directory: ``--data-dir``, else ``$SEASNAKE_DATA_DIR``, else ``$XDG_DATA_HOME/seasnake``,
+else ``~/.local/share/seasnake``.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import socket
+from pathlib import Path
+
+from seasnake.errors import SeasnakeError
+
+log = logging.getLogger("seasnake.server")
+
+
+class ServeError(SeasnakeError, RuntimeError):
+    """The server cannot start (a port in use, the data directory locked); the message says
+    which and what to do."""
+
+
+def default_data_dir() -> Path:
+    """``$SEASNAKE_DATA_DIR``, else ``$XDG_DATA_HOME/seasnake``, else ``~/.local/share/seasnake``."""
+    env = os.environ.get("SEASNAKE_DATA_DIR")
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_DATA_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".local" / "share"
+    return base / "seasnake"
+
+
+def _family(host: str) -> socket.AddressFamily:
+    return socket.AF_INET6 if ":" in host else socket.AF_INET
+
+
+def bind_socket(host: str, port: int, what: str, option: str) -> socket.socket:
+    """A listening-ready TCP socket bound to (host, port); ServeError if the port is taken.
+    SO_REUSEADDR as uvicorn and viser set it: a port in TIME_WAIT is free, a listening one is not."""
+    if not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ServeError(f"{option} must be a port number 0-65535, got {port!r}")
+    sock = socket.socket(_family(host), socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except socket.gaierror as exc:  # before OSError: it is one
+        sock.close()
+        raise ServeError(f"{what}: unknown host {host!r} ({exc}); check --host") from None
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise ServeError(
+                f"{what} port {port} on {host} is already in use (another seasnake serve?); "
+                f"stop that program or choose another port with {option}"
+            ) from None
+        if exc.errno == errno.EADDRNOTAVAIL:
+            raise ServeError(f"{what}: cannot bind address {host!r} ({exc.strerror}); check --host") from None
+        if exc.errno == errno.EACCES:
+            raise ServeError(f"{what} port {port} on {host}: permission denied (ports < 1024 need root); use {option}") from None
+        raise ServeError(f"{what} port {port} on {host}: cannot bind: {exc}") from None
+    return sock
+
+
+def _url(host: str, port: int) -> str:
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    if ":" in shown:
+        shown = f"[{shown}]"
+    return f"http://{shown}:{port}/"
+
+
+def serve(
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    viewer_port: int | None = 8080,
+    data_dir: str | Path | None = None,
+    *,
+    max_workers: int = 1,
+    log_level: str = "info",
+) -> None:
+    """Run the server until interrupted (Ctrl-C / SIGTERM: runs in progress are stopped and show
+    as interrupted at the next start). viewer_port None: no 3D viewer. data_dir None:
+    :func:`default_data_dir`. Raises ServeError (port taken, data directory in use) before
+    serving anything."""
+    import uvicorn
+
+    from seasnake.server.app import create_app
+
+    data = Path(data_dir).expanduser() if data_dir is not None else default_data_dir()
+    if viewer_port is not None and viewer_port == port and port != 0:
+        raise ServeError(f"--port and --viewer-port are both {port}; they need two different ports")
+    sock = bind_socket(host, port, "API", "--port")
+    try:
+        if viewer_port is not None:
+            bind_socket(host, viewer_port, "viewer", "--viewer-port").close()
+        port = sock.getsockname()[1]
+        app = create_app(data, viewer_port=viewer_port, viewer_host=host, max_workers=max_workers)
+        config = uvicorn.Config(app, host=host, port=port, log_level=log_level, lifespan="on")
+        server = uvicorn.Server(config)
+        viewer = f", 3D viewer {_url(host, viewer_port)}" if viewer_port is not None else ""
+        print(f"seasnake: dashboard {_url(host, port)} (API docs {_url(host, port)}docs{viewer}); data in {data}",
+              flush=True)
+        try:
+            server.run(sockets=[sock])
+        except KeyboardInterrupt:
+            pass  # uvicorn shut down cleanly, then re-raised the Ctrl-C it had captured
+        except SystemExit as exc:  # uvicorn exits this way when the lifespan fails
+            err = app.state.startup_error
+            if err is not None:
+                raise ServeError(f"seasnake serve could not start: {err}") from err
+            raise ServeError(f"seasnake serve stopped: uvicorn exited with code {exc.code}") from None
+    finally:
+        sock.close()
+    err = app.state.startup_error
+    if err is not None:
+        raise ServeError(f"seasnake serve could not start: {err}") from err
