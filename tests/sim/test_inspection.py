@@ -52,25 +52,12 @@ def wall_mission(robot, failed=(), current=None):
 
 
 @pytest.fixture(scope="module")
-def nominal(robot):
-    return wall_mission(robot)
-
-
-@pytest.fixture(scope="module")
 def degraded(robot):  # pragma: no cover - see the skip on its test
     return wall_mission(robot, failed=(7,), current=CurrentParams(mean_speed_m_s=0.2, beta_rad=0.0))
 
 
-def test_wall_mapping_nominal(nominal, robot):
-    run = nominal
-    rms = float(np.sqrt(np.mean((run.standoff_true_m - STANDOFF) ** 2)))
-    assert run.coverage[-1] >= 0.90
-    assert rms <= 0.25
-    assert np.nanmin(run.clearance_m) >= 0.5
-    assert not run.collided
-    # the shape really changed during the mission (the solver aims the head)
-    joint_span = run.q[:, 7:].max(axis=0) - run.q[:, 7:].min(axis=0)
-    assert joint_span.max() > np.radians(5.0)
+# The nominal mission (check 2) runs through the mission runner on missions/demo_wall_mapping.yaml:
+# tests/mission/test_examples.py.
 
 
 @pytest.mark.skip(

@@ -13,7 +13,6 @@ import math
 import numpy as np
 import pytest
 
-from seasnake.physics.current import CurrentParams
 from seasnake.world.coverage import CameraModel
 from seasnake.world.terrain import load_terrain_file
 from seasnake.sim.pipeline import (
@@ -22,32 +21,10 @@ from seasnake.sim.pipeline import (
     _horizontal_offsets,
     camera_geometry,
     pipeline_shape,
-    run_pipeline_mission,
     upper_half_faces,
 )
 
-CROSS_CURRENT = CurrentParams(
-    mean_speed_m_s=0.05, std_m_s=0.02, time_constant_s=60.0, beta_rad=math.pi / 2, max_speed_m_s=1.0
-)
-
-
-@pytest.fixture(scope="module")
-def mission(robot):
-    return run_pipeline_mission(robot, seed=5, current=CROSS_CURRENT)
-
-
-def test_pipeline_inspection_meets_check_3(mission):
-    assert mission.lateral_rms_m <= 0.15
-    assert mission.coverage >= 0.90
-    assert not mission.collided
-    assert mission.min_clearance_m > 0.0
-
-
-def test_one_side_sees_at_most_about_two_thirds(mission):
-    # the geometric reason for the return pass: after the first pass (one side) the upper
-    # half is far from covered, the turn and the pass back supply the far side
-    assert 0.4 <= mission.coverage_pass1 <= 0.70
-    assert mission.coverage - mission.coverage_pass1 >= 0.25
+# The full mission (check 3) runs through the mission runner: tests/mission/test_examples.py.
 
 
 def test_inspection_shape_centres_the_pipe_at_45_deg(robot):

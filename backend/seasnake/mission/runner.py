@@ -534,6 +534,9 @@ def _sim_pipeline(ctx: _Context, ps: PlannedSegment, state: State, t0: float) ->
     camera = _camera(ctx.spec)
     caster = ctx.world.caster()
     settings = InspectionSettings(
+        # governor at 0.5 rather than the wall's 0.7: the feed-forward does not know the current,
+        # and with 0.7 a 0.05 m/s cross current saturates the thrusters on the way back (lateral
+        # RMS 0.12 m, peak 0.78 m, measured) where 0.5 leaves the headroom to hold 0.03 m RMS
         ps.data["shape"], axis_ref=lambda t: DOWN, camera=camera, seed=ctx.seed(ps.index), current=ctx.current,
         governor_margin=0.5, attitude_ref=ref.attitude, track_control_link=True,
         monitor_period_s=ctx.settings.monitor_period_s,

@@ -19,9 +19,7 @@ strictly between the ends), not in the overrun and turn beyond the far end.
 
 from __future__ import annotations
 
-import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,14 +28,8 @@ import pinocchio as pin
 
 from seasnake.errors import SeasnakeError
 from seasnake.guidance.patterns import pipeline_from_sidecar, pipeline_track
-from seasnake.physics.current import CurrentParams
-from seasnake.physics.simulator import Plant
 from seasnake.robot.model import RobotModel
-from seasnake.sim.inspection import InspectionRun, InspectionSettings, run_inspection
-from seasnake.world.collision import TerrainCollider
-from seasnake.world.coverage import CameraModel, CoverageMap
-from seasnake.world.raycast import RayCaster
-from seasnake.world.terrain import load_terrain_file
+from seasnake.sim.inspection import InspectionRun
 
 TERRAIN_DIR = Path(__file__).resolve().parents[3] / "terrain"
 DOWN = np.array([0.0, 0.0, 1.0])
@@ -220,49 +212,6 @@ def _horizontal_offsets(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndar
     i = np.arange(len(points))
     side = np.sign(d[k, 0] * (p[i, 0, 1] - A[k, 1]) - d[k, 1] * (p[i, 0, 0] - A[k, 0]))
     return side * np.sqrt(dist2[i, k]), k + u[i, k]
-
-
-def run_pipeline_mission(
-    robot: RobotModel,
-    *,
-    seed: int = 5,
-    speed_m_s: float = 0.1,
-    head_pitch_deg: float = 75.0,
-    neck_pitch_deg: float = 60.0,
-    turn_s: float = 120.0,
-    overrun_m: float = 2.5,
-    current: CurrentParams | None = None,
-    governor_margin: float = 0.5,
-    sample_every_s: float = 0.5,
-    terrain_dir: Path = TERRAIN_DIR,
-) -> PipelineResult:
-    """Build and fly the pipeline inspection on ``terrain/pipeline`` (full dynamics; ``seed``
-    drives the Gauss-Markov current) and return its figures. speed_m_s is the nominal
-    pattern speed; the reference governor slows it to ``governor_margin`` of what the U can
-    push broadside. 0.5 rather than the wall mission's 0.7: the feed-forward does not know the
-    current, and with 0.7 a 0.05 m/s cross current saturates the thrusters on the way back
-    (lateral RMS 0.12 m, peak 0.78 m, measured) where 0.5 leaves the headroom to hold the
-    line (0.03 m RMS) at 0.033 instead of 0.044 m/s."""
-    t0 = time.process_time()
-    mesh = load_terrain_file(terrain_dir / "pipeline.ply", up="ned").mesh
-    sidecar = json.loads((terrain_dir / "pipeline.json").read_text())
-    centre, diameter = pipeline_from_sidecar(sidecar)
-    shape = pipeline_shape(robot, head_pitch_deg, neck_pitch_deg)
-    geo = camera_geometry(robot, shape)
-    camera = CameraModel()
-    height = geo["depth_below_link3_m"] - 0.5 * diameter  # link 3 above the pipe top: pipe centred in the image
-    track = pipeline_track(centre, height, diameter, step_m=0.5, segment="pipeline_inspection", camera=camera)
-    ref = UTurnReference(track, speed_m_s, overrun_m=overrun_m, turn_s=turn_s)
-    caster = RayCaster(mesh)
-    target = upper_half_faces(mesh, sidecar)
-    coverage = CoverageMap(mesh, target, camera, caster=caster)
-    settings = InspectionSettings(
-        shape, axis_ref=lambda t: DOWN, camera=camera, seed=seed, current=current,
-        governor_margin=governor_margin,
-        attitude_ref=ref.attitude, track_control_link=True,
-    )
-    run = run_inspection(Plant.create(robot), ref, settings, caster, TerrainCollider(robot, mesh), coverage)
-    return _figures(robot, run, centre, geo, sample_every_s, time.process_time() - t0)
 
 
 def _figures(robot, run: InspectionRun, centre, geo, sample_every_s, cpu_s) -> PipelineResult:
