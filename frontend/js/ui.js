@@ -30,7 +30,7 @@ export function showError(box, err) {
   const problems = err.problems || [];
   const message = err.message || String(err);
   // with field problems listed below, the message's first line is enough
-  box.append(el("div", { "data-testid": "error-message" }, problems.length > 1 ? message.split("\n")[0] : message));
+  box.append(el("div", { "data-testid": "error-message" }, problems.length ? message.split("\n")[0] : message));
   if (problems.length) {
     box.append(el("ul", {}, problems.map((p) =>
       el("li", { "data-testid": "error-problem", "data-path": p.path },

@@ -145,8 +145,9 @@ def _start_viewer(app: FastAPI, store: Store, worker: RunWorker, host: str, port
     from seasnake.server.viewer import Viewer
 
     robot = build_model(eely500())
-    viewer = Viewer(StoreBackend(store, worker), robot, host, port)
-    viewer.start()
+    backend = StoreBackend(store, worker, max_upload_bytes=app.state.settings.max_upload_bytes)
+    viewer = Viewer(backend, robot, host=host, port=port).start()
+    worker.on_finish = lambda run_id: viewer.refresh()  # the run shows in the viewer's list
     return viewer
 
 
@@ -179,6 +180,7 @@ def create_app(
             app.state.startup_error = exc  # for serve(), which reports it after uvicorn gave up
             raise
         worker = viewer = None
+        app.state.settings.viewer_port, app.state.settings.viewer_error = viewer_port, None
         try:
             if store.interrupted_at_open:
                 log.warning("runs %s were in progress when seasnake last stopped; marked interrupted",
@@ -198,6 +200,8 @@ def create_app(
                     app.state.settings.viewer_error = f"the 3D viewer is not available: {exc}"
                     log.error(app.state.settings.viewer_error)
                 app.state.viewer = viewer
+                if viewer is not None:
+                    app.state.settings.viewer_port = viewer.port  # the port viser got (port 0: any free one)
         except BaseException as exc:
             app.state.startup_error = exc
             raise

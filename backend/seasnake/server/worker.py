@@ -40,7 +40,7 @@ import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from seasnake.errors import SeasnakeError
 from seasnake.mission.store import ConflictError, NotFoundError, Store, StoreError
@@ -236,6 +236,8 @@ class RunWorker:
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
+        self.on_finish: Callable[[str], None] | None = None
+        """Called (supervisor thread) with the run id after a run was finished in the store."""
 
     # -- public --------------------------------------------------------------------------------
 
@@ -466,9 +468,15 @@ class RunWorker:
             self.store.finish_run(run_id, status, **kw)
         except (ConflictError, NotFoundError) as exc:
             log.warning("run %s: could not finish as %s: %s", run_id, status, exc)
+            return
         except StoreError as exc:  # e.g. a summary the store cannot keep: finish without it
             log.error("run %s: %s; finishing without the summary", run_id, exc)
             kw.pop("summary", None)
             if status == "completed":
                 status, kw["error"] = "failed", f"the summary could not be stored: {exc}"
             self.store.finish_run(run_id, status, **kw)
+        if self.on_finish is not None:
+            try:
+                self.on_finish(run_id)
+            except Exception:
+                log.exception("run %s: on_finish hook", run_id)

@@ -7,6 +7,7 @@ one error shape of the API::
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,16 @@ def get_settings(request: Request) -> Settings:
 
 def get_viewer(request: Request):
     return getattr(request.app.state, "viewer", None)
+
+
+def notify_viewer(request: Request) -> None:
+    """Tell the 3D viewer its terrain and run lists changed (after an upload or a delete)."""
+    v = get_viewer(request)
+    if v is not None:
+        try:
+            v.refresh()
+        except Exception:
+            logging.getLogger("seasnake.server").exception("viewer refresh")
 
 
 def json_value(v: Any, depth: int = 0) -> Any:

@@ -11,13 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Depends, Query
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict
 
 from seasnake.mission.recording import Recording
 from seasnake.mission.store import Store
-from seasnake.server.routers.deps import api_error, get_store, get_worker
+from seasnake.server.routers.deps import api_error, get_store, get_worker, notify_viewer
 from seasnake.server.worker import RunWorker
 
 router = APIRouter(prefix="/api/runs", tags=["runs"])
@@ -87,8 +87,9 @@ def cancel_run(run_id: str, store: Store = Depends(get_store), worker: RunWorker
 
 
 @router.delete("/{run_id}", status_code=204, summary="Delete a finished run and its files")
-def delete_run(run_id: str, store: Store = Depends(get_store)):
+def delete_run(run_id: str, request: Request, store: Store = Depends(get_store)):
     store.delete_run(run_id)
+    notify_viewer(request)
 
 
 @router.get("/{run_id}/summary", summary="The run's summary figures (null until it finished)")

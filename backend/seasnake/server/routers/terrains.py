@@ -7,12 +7,12 @@ from __future__ import annotations
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, File, Form, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict
 
 from seasnake.mission.store import UP_CONVENTIONS, Store, TooLargeError
-from seasnake.server.routers.deps import Settings, api_error, get_settings, get_store
+from seasnake.server.routers.deps import Settings, api_error, get_settings, get_store, notify_viewer
 
 router = APIRouter(prefix="/api/terrains", tags=["terrains"])
 
@@ -48,6 +48,7 @@ def list_terrains(store: Store = Depends(get_store)):
 
 @router.post("", response_model=TerrainOut, status_code=201, summary="Upload a terrain mesh (STL, PLY, OBJ, GLB)")
 def upload_terrain(
+    request: Request,
     file: Annotated[UploadFile, File(description="the mesh file (STL binary/ASCII, PLY, OBJ or GLB)")],
     up: Annotated[str, Form(description=f"axis convention of the file: one of {list(UP_CONVENTIONS)}")] = "z_up",
     scale: Annotated[float, Form(description="file units to metres (e.g. 0.001 for mm)")] = 1.0,
@@ -69,8 +70,10 @@ def upload_terrain(
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise api_error(400, f"sidecar {sidecar.filename!r}: not valid JSON: {exc}",
                             [("sidecar", "not valid JSON", sidecar.filename)]) from None
-    return store.add_terrain(data, filename, name=name or None, up=up, scale=scale,
-                             max_bytes=settings.max_upload_bytes, sidecar=side)
+    t = store.add_terrain(data, filename, name=name or None, up=up, scale=scale,
+                          max_bytes=settings.max_upload_bytes, sidecar=side)
+    notify_viewer(request)
+    return t
 
 
 @router.get("/{terrain_id}", response_model=TerrainOut, summary="A terrain with its stats")
@@ -90,5 +93,6 @@ def terrain_sidecar(terrain_id: str, store: Store = Depends(get_store)):
 
 
 @router.delete("/{terrain_id}", status_code=204, summary="Delete a terrain (refused while a mission uses it)")
-def delete_terrain(terrain_id: str, store: Store = Depends(get_store)):
+def delete_terrain(terrain_id: str, request: Request, store: Store = Depends(get_store)):
     store.delete_terrain(terrain_id)
+    notify_viewer(request)
