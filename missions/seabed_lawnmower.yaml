@@ -1,4 +1,5 @@
-# A lawnmower survey over the seabed near the pipeline at 3 m altitude.
+# A lawnmower survey over the seabed near the pipeline: the camera 3 m above the seabed, looking
+# down from the head (pitched 60 deg by joint 1) while the body stays level along the lines.
 version: 1
 name: seabed lawnmower
 terrain: terrain/pipeline.ply

@@ -89,7 +89,8 @@ def test_seabed_lawnmower_tracks_its_lines(robot):
     res = run_example("seabed_lawnmower.yaml", robot)
     s = res.summary
     assert res.status == "completed", res.reason
-    assert s["cross_track_rms_m"] <= 0.3
+    assert s["cross_track_rms_m"] <= 0.3  # the camera's horizontal distance from its line
+    assert s["coverage"] >= 0.90  # the seabed faces inside the polygon, seen by the pitched-down head
     assert s["min_clearance_m"] >= 0.5
     assert s["collisions"] == 0
     assert s["distance_m"] > 150.0  # four 40 m lines and the steps between them

@@ -50,3 +50,42 @@ class PolylineTrajectory:
         d = self.points_n[k + 1] - self.points_n[k]
         L = cum[k + 1] - cum[k]
         return self.points_n[k] + d * ((s - cum[k]) / L), d / L * self.speed_m_s
+
+
+DOWN_N = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class BodyTrack:
+    """The reference of a body link that carries a camera along a camera path: a seabed survey
+    flown with the head pitched down while the body stays level.
+
+    camera: the camera path (PolylineTrajectory, NED m). offset_F: (3,) camera position in the
+    control link's frame (x forward, z down), m, fixed by the held shape. window_s: the link's
+    heading follows the horizontal chord of the camera path over t +- window_s, so the 90 deg
+    corners of a lawnmower become turns of about 2 window_s instead of steps.
+    ``at(t)`` -> (control-link centre (3,), velocity (3,)); ``attitude(t)`` -> (3, 3) rotation
+    of the control link in NED (x along the heading, level, z down)."""
+
+    camera: PolylineTrajectory
+    offset_F: np.ndarray
+    window_s: float = 6.0
+
+    @property
+    def duration_s(self) -> float:
+        return self.camera.duration_s
+
+    def attitude(self, t: float) -> np.ndarray:
+        a, _ = self.camera.at(t - self.window_s)
+        b, _ = self.camera.at(t + self.window_s)
+        x = b - a
+        x[2] = 0.0
+        if np.linalg.norm(x) < 1e-9:  # path ends or a vertical leg: keep the first leg's heading
+            x = self.camera.points_n[-1] - self.camera.points_n[0]
+            x[2] = 0.0
+        x /= np.linalg.norm(x)
+        return np.column_stack([x, np.cross(DOWN_N, x), DOWN_N])
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        p, v = self.camera.at(t)
+        return p - self.attitude(t) @ np.asarray(self.offset_F, float), v

@@ -213,8 +213,12 @@ def _plan_lawnmower(spec, seg, name, robot, world):
         seabed_depth=world.seabed_depth, segment=name, inside_terrain=world.inside,
     )
     L = float(np.sum(np.linalg.norm(np.diff(W, axis=0), axis=1)))
-    poly = np.asarray(seg.polygon_ne_m, float)
-    return L / seg.speed_m_s, W, {"points": W, "polygon": poly}
+    from matplotlib.path import Path as PolyPath
+
+    mesh = world.mesh
+    inside = PolyPath(np.asarray(seg.polygon_ne_m, float)).contains_points(mesh.triangles_center[:, :2])
+    up = mesh.face_normals[:, 2] < -0.5  # the seabed (facing up), not the flanks of a pipe or rock
+    return L / seg.speed_m_s, W, {"points": W, "target": np.flatnonzero(inside & up)}
 
 
 def _plan_transit(spec, seg, name, robot, world):
@@ -425,19 +429,54 @@ def _sim_waypoints(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -
     return _monitor_posthoc(ctx, _from_guided(ctx, run, ps.path_ned))
 
 
-def _sim_lawnmower(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -> SegmentOutput:
-    seg = ctx.spec.segments[ps.index]
-    W = ps.data["points"]
-    # fly to the first line's start first: it is part of the survey path
-    pts = np.vstack([state.q[:3], W]) if np.linalg.norm(W[0] - state.q[:3]) > 1.0 else W
-    run = _guided(ctx, ps, state, t0, pts, seg.speed_m_s, 3.0, 0.05, 1.5)
-    mesh = ctx.world.mesh
-    c = mesh.triangles_center
-    from matplotlib.path import Path as PolyPath
+SURVEY_HEAD_PITCH_DEG = 60.0
+"""Joint 1 pitch of the seabed-survey shape: the head looks 60 deg below the level body."""
 
-    inside = PolyPath(ps.data["polygon"]).contains_points(c[:, :2])
-    up = mesh.face_normals[:, 2] < -0.5  # seabed faces (facing up), not the pipe's flanks
-    return _monitor_posthoc(ctx, _from_guided(ctx, run, ps.path_ned), np.flatnonzero(inside & up))
+
+def survey_shape(robot: RobotModel) -> np.ndarray:
+    """(n_joints,) rad: straight body, head pitched down by joint 1 (camera 30 deg off nadir)."""
+    q = np.asarray(robot.straight(), float).copy()
+    q[0] = math.radians(SURVEY_HEAD_PITCH_DEG)
+    return q
+
+
+def _sim_lawnmower(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -> SegmentOutput:
+    """A seabed survey: the camera follows the lawnmower lines at the altitude, looking down
+    from the pitched head (``survey_shape`` unless the mission gives a shape), while the pose
+    PID holds link 3 level along the lines (a head-down robot cannot be steered by its head's
+    attitude, which LOS guidance would do)."""
+    from seasnake.guidance.trajectory import BodyTrack, PolylineTrajectory
+    from seasnake.sim.inspection import InspectionSettings, run_inspection
+    from seasnake.sim.pipeline import DOWN, _horizontal_offsets
+    from seasnake.world.coverage import CoverageMap
+
+    seg = ctx.spec.segments[ps.index]
+    shape = survey_shape(ctx.robot) if ctx.spec.body_shape == "straight" else ctx.shape_at(t0)
+    data = ctx.robot.model.createData()
+    pin.framesForwardKinematics(ctx.robot.model, data, ctx.robot.configuration(q_joints=shape))
+    X_FC = data.oMf[ctx.robot.link_frame_ids[2]].actInv(data.oMf[ctx.robot.camera_frame_id])
+    track = BodyTrack(PolylineTrajectory(ps.data["points"], seg.speed_m_s, ps.name), X_FC.translation.copy())
+    camera = _camera(ctx.spec)
+    settings = InspectionSettings(
+        shape, axis_ref=lambda t: DOWN, camera=camera, seed=ctx.seed(ps.index), current=ctx.current,
+        attitude_ref=track.attitude, track_control_link=True, monitor_period_s=ctx.settings.monitor_period_s,
+    )
+    mesh = ctx.world.mesh
+    cmap = CoverageMap(mesh, ps.data["target"], camera, caster=ctx.world.caster())
+    run = run_inspection(
+        ctx.plant, track, settings, ctx.world.caster(), ctx.world.collider(ctx.robot), cmap,
+        progress=ctx.pattern_clock, guard=ctx.guard,
+    )
+    # cross-track: the camera's horizontal distance from its line
+    cam = np.zeros((len(run.q), 3))
+    for i, q in enumerate(run.q):
+        pin.framesForwardKinematics(ctx.robot.model, data, q)
+        cam[i] = data.oMf[ctx.robot.camera_frame_id].translation
+    ct = _horizontal_offsets(cam, ps.data["points"])[0] if len(run.q) else np.zeros(0)
+    out = _from_inspection(ctx, run, ps, None, cross_track=ct)
+    if len(run.t):
+        out.events[:0] = _start_warning(state, run.q[0], ps.name)
+    return out
 
 
 def _sim_transit(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -> SegmentOutput:

@@ -1,0 +1,33 @@
+"""The camera-carrying body reference of the seabed survey (guidance.trajectory.BodyTrack)."""
+
+import numpy as np
+import pytest
+
+from seasnake.guidance.trajectory import BodyTrack, PolylineTrajectory
+
+LAWN = np.array([[0.0, 0.0, 17.0], [20.0, 0.0, 17.0], [20.0, 3.0, 17.0], [0.0, 3.0, 17.0]])
+
+
+def test_the_camera_lands_on_its_path_at_every_time():
+    cam = PolylineTrajectory(LAWN, 0.3)
+    track = BodyTrack(cam, np.array([2.6, 0.0, 0.5]))
+    for t in np.linspace(0.0, cam.duration_s, 97):
+        p_F, _ = track.at(t)
+        R = track.attitude(t)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(R[:, 2], [0.0, 0.0, 1.0], atol=1e-12)  # level, z down
+        np.testing.assert_allclose(p_F + R @ track.offset_F, cam.at(t)[0], atol=1e-12)
+
+
+def test_heading_follows_the_legs_and_turns_smoothly_at_corners():
+    cam = PolylineTrajectory(LAWN, 0.3)
+    track = BodyTrack(cam, np.zeros(3), window_s=5.0)
+    np.testing.assert_allclose(track.attitude(30.0)[:, 0], [1.0, 0.0, 0.0], atol=1e-12)  # first leg: north
+    np.testing.assert_allclose(track.attitude(cam.duration_s - 20.0)[:, 0], [-1.0, 0.0, 0.0], atol=1e-12)
+    # at the first corner (t = 20 m / 0.3 m/s) the heading is half way between north and east
+    x = track.attitude(20.0 / 0.3)[:, 0]
+    assert x[0] == pytest.approx(x[1], abs=1e-9) and x[0] > 0
+    # yaw changes by at most 90 deg over the window: no step
+    yaw = [np.arctan2(*track.attitude(t)[[1, 0], 0]) for t in np.linspace(50, 90, 400)]
+    assert np.max(np.abs(np.diff(np.unwrap(yaw)))) < np.radians(2.0)
