@@ -46,6 +46,11 @@ async function main() {
   await missions.refresh();
   await runs.refresh();
   document.body.dataset.ready = "1";
+  setInterval(() => {
+    if (document.hidden) return;
+    terrains.refresh().catch(() => {});
+    missions.refresh().catch(() => {});
+  }, 5000);
 }
 
 main();

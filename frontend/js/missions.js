@@ -70,8 +70,15 @@ async function remove(m) {
   }
 }
 
+let shown = null; // the list as last drawn (JSON)
+
+// Re-read the list; redraw only if it changed (it is polled: the 3D viewer adds to it too).
 export async function refresh() {
-  state.missions = await api.missions();
+  const next = await api.missions();
+  const text = JSON.stringify(next);
+  if (text === shown) return;
+  shown = text;
+  state.missions = next;
   render();
   emit("missions", state.missions);
 }

@@ -38,8 +38,15 @@ async function remove(t) {
   }
 }
 
+let shown = null; // the list as last drawn (JSON)
+
+// Re-read the list; redraw only if it changed (it is polled: the 3D viewer adds to it too).
 export async function refresh() {
-  state.terrains = await api.terrains();
+  const next = await api.terrains();
+  const text = JSON.stringify(next);
+  if (text === shown) return;
+  shown = text;
+  state.terrains = next;
   render();
   emit("terrains", state.terrains);
 }

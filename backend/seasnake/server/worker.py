@@ -323,7 +323,18 @@ class RunWorker:
                 except OSError:
                     pass
 
+    def _warm_up(self) -> None:
+        """Start the fork server now (it imports the runner, ~2 s), not at the first run."""
+        if self.start_method == "forkserver":
+            try:
+                from multiprocessing import forkserver
+
+                forkserver.ensure_running()
+            except Exception:
+                log.exception("starting the fork server (the first run will try again)")
+
     def _loop(self) -> None:
+        self._warm_up()
         while not self._stopping.is_set():
             try:
                 self._start_queued()
