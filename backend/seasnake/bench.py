@@ -77,9 +77,13 @@ def bench_core(repeats: int = 5, sim_s: float = 30.0) -> dict[str, float]:
 
 def _world_benches() -> dict[str, Callable[[], dict[str, float]]]:
     from seasnake.guidance import camera, los
+    from seasnake.mission import exports, runner, store
     from seasnake.world import collision, coverage, planning
 
     return {
+        "mission": runner.bench,
+        "exports": exports.bench,
+        "store": store.bench,
         "collision": collision.bench,
         "planning": planning.bench,
         "coverage": coverage.bench,

@@ -227,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_validate)
     b = sub.add_parser("bench", help="speed figures on this machine (medians)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--only", default=None, help="one group: core, collision, planning, coverage, los, camera")
+    b.add_argument("--only", default=None, help="one group: core, mission, exports, store, collision, planning, coverage, los, camera")
     b.add_argument("--quick", action="store_true", help="a short core run only (for smoke tests)")
     b.set_defaults(func=_bench)
     m = sub.add_parser("mission", help="mission files: check one, print the JSON Schema")
