@@ -84,3 +84,29 @@ def test_run_rejects_a_bad_mission_before_simulating(tmp_path):
     assert res.returncode == 2
     assert "terrain: file 'nowhere.ply' not found" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_mission_waypoints_round_trip_through_geojson_and_export_qgc_plan(tmp_path):
+    import numpy as np
+    import yaml
+
+    pts = [[0.0, 0.0, 5.0], [120.0, 40.0, 8.0], [150.0, -30.0, 12.5]]
+    m = tmp_path / "m.yaml"
+    m.write_text(yaml.safe_dump({
+        "version": 1, "name": "geo", "geodetic_origin": {"latitude_deg": 63.44, "longitude_deg": 10.4},
+        "segments": [{"type": "waypoints", "points_ned_m": pts}],
+    }))
+    gj, plan = tmp_path / "w.geojson", tmp_path / "w.plan"
+    res = seasnake("mission", "export", str(m), "--geojson", str(gj), "--plan", str(plan))
+    assert res.returncode == 0, res.stderr
+    qgc = json.loads(plan.read_text())
+    assert qgc["fileType"] == "Plan" and len([i for i in qgc["mission"]["items"] if i["command"] == 16]) == 3
+    res = seasnake("mission", "from-geojson", str(gj))
+    assert res.returncode == 0, res.stderr
+    back = yaml.safe_load(res.stdout)
+    np.testing.assert_allclose(back["segments"][0]["points_ned_m"], pts, atol=1e-6)
+    assert back["geodetic_origin"]["latitude_deg"] == 63.44
+    # a mission without an origin cannot be exported geodetically: the error names the field
+    m.write_text(yaml.safe_dump({"version": 1, "segments": [{"type": "waypoints", "points_ned_m": pts}]}))
+    res = seasnake("mission", "export", str(m), "--geojson", str(gj))
+    assert res.returncode == 2 and "geodetic_origin" in res.stderr
