@@ -4,7 +4,6 @@ check and leave nothing behind, cancel, an API that answers while a run simulate
 
 from __future__ import annotations
 
-import io
 import json
 import statistics
 import struct
@@ -302,3 +301,93 @@ def test_restart_finds_everything_and_shows_the_stopped_run_interrupted(data):
         # and the worker takes new runs after the restart
         rid2 = c.post("/api/runs", json={"mission_id": m["id"]}).json()["id"]
         assert wait_run(c, rid2, done)["status"] == "completed"
+
+
+def test_the_viewer_runs_beside_the_api_over_the_same_store(data):
+    """With a viewer port, the lifespan starts viser; its backend sees what the API stored,
+    saves missions and starts runs through the same validation and worker."""
+    pytest.importorskip("seasnake.server.viewer")
+    with TestClient(app_for(data, viewer_port=0)) as c:
+        v = c.get("/api/viewer").json()
+        assert v["enabled"] and v["port"] > 0 and v["url"].endswith(f":{v['port']}/")
+        backend = c.app.state.viewer.backend
+        up = c.post("/api/terrains", files={"file": ("block.stl", box_stl())}, data={"up": "ned"}).json()
+        assert up["id"] in dict(backend.list_terrains())
+        assert len(backend.terrain_mesh(up["id"]).faces) == 12
+        with pytest.raises(ValueError, match="segments"):
+            backend.save_mission({"version": 1, "segments": []})
+        mid = backend.save_mission({"version": 1, "name": "drawn", "terrain": up["id"], "sensor_noise": False,
+                                    "start": {"position_ned_m": [0, 0, 20]},
+                                    "segments": [{"type": "joystick", "duration_s": 3.0}]})
+        assert c.get(f"/api/missions/{mid}").json()["name"] == "drawn"
+        rid = backend.start_run(mid)
+        run = wait_run(c, rid, done)
+        assert run["status"] == "completed" and backend.run_status(rid).status == "done"
+        assert backend.run_status(rid).progress == 1.0
+        assert rid in dict(backend.list_runs())
+        pb = backend.run_playback(rid)
+        assert pb.terrain_id == up["id"] and len(pb.recording) == c.get(f"/api/runs/{rid}/recording").json()["rows"]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_fails_fast_when_a_port_is_taken(tmp_path, monkeypatch):
+    import socket
+
+    from seasnake.server.serve import ServeError, default_data_dir, serve
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        with pytest.raises(ServeError, match=f"API port {busy} .* in use.*--port"):
+            serve(port=busy, viewer_port=_free_port(), data_dir=tmp_path / "a")
+        with pytest.raises(ServeError, match=f"viewer port {busy} .* in use.*--viewer-port"):
+            serve(port=_free_port(), viewer_port=busy, data_dir=tmp_path / "b")
+    with pytest.raises(ServeError, match="two different ports"):
+        serve(port=8123, viewer_port=8123, data_dir=tmp_path / "c")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing started
+    monkeypatch.setenv("SEASNAKE_DATA_DIR", str(tmp_path / "env"))
+    assert default_data_dir() == tmp_path / "env"
+    monkeypatch.delenv("SEASNAKE_DATA_DIR")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
+    assert default_data_dir() == tmp_path / "xdg" / "seasnake"
+
+
+def test_serve_answers_on_loopback_and_stops_cleanly(tmp_path):
+    """The real entry point in its own process: first page, then Ctrl-C (SIGINT) ends it
+    cleanly; a second serve on the same data directory is refused with the reason."""
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    port = _free_port()
+    code = f"from seasnake.server.serve import serve; serve(port={port}, viewer_port=None, data_dir={str(tmp_path / 'd')!r})"
+    t0 = time.perf_counter()
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        while True:
+            assert p.poll() is None, p.stdout.read()
+            assert time.perf_counter() - t0 < 60, "no page after 60 s"
+            try:
+                page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
+                break
+            except OSError:
+                time.sleep(0.05)
+        print(f"\nseasnake serve -> first page: {time.perf_counter() - t0:.2f} s")
+        assert 'id="terrain-upload"' in page
+        code2 = f"from seasnake.server.serve import serve; serve(port={_free_port()}, viewer_port=None, data_dir={str(tmp_path / 'd')!r})"
+        second = subprocess.run([sys.executable, "-c", code2], capture_output=True, text=True, timeout=60)
+        assert second.returncode != 0 and "in use by another open Store" in second.stderr
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    assert p.returncode == 0, out
+    assert f"dashboard http://127.0.0.1:{port}/" in out and "Application shutdown complete" in out

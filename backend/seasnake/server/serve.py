@@ -12,14 +12,12 @@ else ``~/.local/share/seasnake``.
 from __future__ import annotations
 
 import errno
-import logging
 import os
 import socket
 from pathlib import Path
 
 from seasnake.errors import SeasnakeError
 
-log = logging.getLogger("seasnake.server")
 
 
 class ServeError(SeasnakeError, RuntimeError):

@@ -33,7 +33,6 @@ import logging
 import math
 import multiprocessing as mp
 import multiprocessing.connection as mpc
-import os
 import threading
 import time
 import traceback
