@@ -172,6 +172,28 @@ def test_upload_mission_run_download(client, tmp_path):
     assert client.get(f"/api/terrains/{t['id']}").status_code == 404
 
 
+def test_a_waypoints_run_over_the_seeded_pipeline_terrain(client):
+    """A stored terrain with its sidecar goes to the worker's child: a 10 m leg at 16 m depth
+    over the seabed at 19.6-20.7 m flies without collision, clearance set by that depth."""
+    t = {x["name"]: x for x in client.get("/api/terrains").json()}["pipeline"]
+    seabed = client.get(f"/api/terrains/{t['id']}/sidecar").json()["seabed"]["depth_range_m"]
+    doc = {"version": 1, "name": "leg", "terrain": t["id"], "sensor_noise": False,
+           "start": {"position_ned_m": [-20.0, 4.0, 16.0]},
+           "segments": [{"type": "waypoints", "points_ned_m": [[-20, 4, 16], [-10, 4, 16]], "speed_m_s": 0.5,
+                         "acceptance_radius_m": 1.0}]}
+    m = client.post("/api/missions", json=doc)
+    assert m.status_code == 201, m.text
+    rid = client.post("/api/runs", json={"mission_id": m.json()["id"]}).json()["id"]
+    run = wait_run(client, rid, done)
+    assert run["status"] == "completed", run["error"]
+    s = run["summary"]
+    assert 9.0 - 0.3 <= s["distance_m"] <= 10.0 + 0.5 and s["collisions"] == 0
+    # the lowest point of the body (0.1 m radius, side thrusters 0.18 m out) is near 16.2 m
+    assert seabed[0] - 16.0 - 0.3 <= s["min_clearance_m"] <= seabed[1] - 16.0
+    pb = client.get(f"/api/runs/{rid}/recording?columns=t,cross_track").json()
+    assert all(x is not None for x in pb["data"]["cross_track"][1:])
+
+
 def test_bad_uploads_name_the_check_and_leave_no_file_or_row(client, data):
     before_rows, before_files = client.get("/api/terrains").json(), terrain_files(data)
 
