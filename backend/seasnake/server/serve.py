@@ -96,7 +96,9 @@ def serve(
     sock = bind_socket(host, port, "API", "--port")
     try:
         if viewer_port is not None:
-            bind_socket(host, viewer_port, "viewer", "--viewer-port").close()
+            probe = bind_socket(host, viewer_port, "viewer", "--viewer-port")
+            viewer_port = probe.getsockname()[1]  # port 0: the free port the system gave
+            probe.close()
         port = sock.getsockname()[1]
         app = create_app(data, viewer_port=viewer_port, viewer_host=host, max_workers=max_workers)
         config = uvicorn.Config(app, host=host, port=port, log_level=log_level, lifespan="on")
