@@ -112,6 +112,7 @@ def test_health_docs_dashboard_and_seeded_examples(client):
     nf = client.get("/api/terrains/000000000000")
     assert nf.status_code == 404 and "000000000000" in nf.json()["detail"]["message"]
     assert client.get("/api/nothing").status_code == 404
+    assert client.get("/api/terrains/").json() == client.get("/api/terrains").json()  # trailing slash
 
 
 def test_upload_mission_run_download(client, tmp_path):

@@ -20,7 +20,7 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -235,7 +235,9 @@ def create_app(
         app.include_router(r)
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
-    async def _no_route(path: str):
+    async def _no_route(path: str, request: Request):
+        if path.endswith("/") and path.strip("/"):  # /api/terrains/ -> /api/terrains
+            return RedirectResponse(request.url.replace(path=f"/api/{path.rstrip('/')}"), status_code=307)
         return JSONResponse(status_code=404, content={"detail": detail(f"no API route /api/{path}", [("path", "unknown", f"/api/{path}")])})
 
     app.add_middleware(BodyLimit, path=UPLOAD_PATH, limit=int(max_upload_bytes) + _MULTIPART_OVERHEAD)
