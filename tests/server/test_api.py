@@ -345,8 +345,8 @@ def test_the_viewer_runs_beside_the_api_over_the_same_store(data):
         assert c.get(f"/api/missions/{mid}").json()["name"] == "drawn"
         rid = backend.start_run(mid)
         run = wait_run(c, rid, done)
-        assert run["status"] == "completed" and backend.run_status(rid).status == "done"
-        assert backend.run_status(rid).progress == 1.0
+        st = backend.run_status(rid)
+        assert run["status"] == "completed" and st.finished and st.succeeded and st.progress == 1.0
         assert rid in dict(backend.list_runs())
         pb = backend.run_playback(rid)
         assert pb.terrain_id == up["id"] and len(pb.recording) == c.get(f"/api/runs/{rid}/recording").json()["rows"]

@@ -15,10 +15,6 @@ from seasnake.server.routers.runs import load_recording
 from seasnake.server.viewer import Playback, RunProgress
 from seasnake.server.worker import RunWorker
 
-# store status -> the viewer's (queued | running | done | failed | cancelled)
-_STATUS = {"queued": "queued", "running": "running", "completed": "done", "failed": "failed",
-           "cancelled": "cancelled", "interrupted": "failed"}
-
 
 class StoreBackend:
     """``ViewerBackend`` for ``Viewer``: terrains, runs and missions of ``store``; runs are
@@ -83,4 +79,6 @@ class StoreBackend:
             msg = f"t = {r['sim_time_s'] or 0.0:.1f} s" + (f", about {r['eta_s']:.0f} s left" if r["eta_s"] is not None else "")
         else:
             msg = r["status"]
-        return RunProgress(_STATUS[r["status"]], float(r["progress"]), msg)
+        # the store's statuses are the viewer's (queued, running, completed, failed, cancelled,
+        # interrupted)
+        return RunProgress(r["status"], float(r["progress"]), msg)
