@@ -203,9 +203,14 @@ def _mission_from_geojson(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from seasnake.server.serve import serve
+    from seasnake.server.serve import ServeError, serve
 
-    return int(serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir) or 0)
+    try:
+        serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir)
+    except ServeError as exc:
+        print(f"seasnake serve: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -214,8 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     sv = sub.add_parser("serve", help="the web app: REST API, dashboard and 3D viewer (loopback by default)")
     sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     sv.add_argument("--port", type=int, default=8000, help="HTTP port of the API and dashboard (default 8000)")
-    sv.add_argument("--viewer-port", type=int, default=8080, help="port of the viser 3D viewer (default 8080)")
-    sv.add_argument("--data-dir", default=None, help="store folder (SQLite + files)")
+    sv.add_argument("--viewer-port", type=int, default=8080, help="port of the viser 3D viewer (default 8080; 0 = any free port)")
+    sv.add_argument("--data-dir", default=None, help="store folder (SQLite + files); default $SEASNAKE_DATA_DIR, else ~/.local/share/seasnake")
     sv.set_defaults(func=_serve)
     r = sub.add_parser("run", help="simulate a mission file; writes the recording, exports, summary and plots")
     r.add_argument("mission", help="mission file (YAML or JSON)")
