@@ -94,3 +94,29 @@ def test_seabed_lawnmower_tracks_its_lines(robot):
     assert s["min_clearance_m"] >= 0.5
     assert s["collisions"] == 0
     assert s["distance_m"] > 150.0  # four 40 m lines and the steps between them
+
+
+def test_wall_mapping_with_current_and_failed_thruster_meets_check_2(robot):
+    """Check 2, degraded: the demo mission with thruster 7 failed and a 0.2 m/s current along
+    the wall (north). The robot holds at most about 0.26 m/s through the water along the wall
+    in this shape, so upstream lines progress at a few cm/s over ground: the reference governor
+    waits for it (lag-aware), and the mission takes about 3.8x the nominal pattern time
+    (6400 s simulated; 100% coverage, 1.95 m minimum clearance, stand-off RMS 0.13 m measured). A 0.2 m/s
+    current across the wall is beyond what the thrusters can push broadside against the
+    decided damping (about 0.1 m/s), so the along-wall direction is the case that can be flown.
+    Coverage and clearance are sampled every 1 s here (0.5 s in the nominal run): the robot
+    moves < 0.25 m between samples."""
+    spec = load_mission(MISSIONS / "demo_wall_mapping.yaml").model_copy(update={
+        "failed_thrusters": [7],
+        "current": load_mission(MISSIONS / "demo_wall_mapping.yaml").current.model_copy(update={"speed_m_s": 0.2}),
+    })
+    from seasnake.mission.runner import RunnerSettings
+
+    res = run_mission(spec, base_dir=REPO, robot=robot, settings=RunnerSettings(monitor_period_s=1.0))
+    s = res.summary
+    assert res.status == "completed", res.reason
+    assert s["coverage"] >= 0.80
+    assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
+    assert np.all(res.recording["thrust"][:, 7] == 0.0)
+    # the current really pushed: the mission took longer than the nominal pattern time
+    assert s["duration_s"] > 1.5 * res.plan.duration_s
