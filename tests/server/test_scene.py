@@ -158,6 +158,29 @@ def test_glb_round_trip_through_trimesh():
     assert np.array_equal(rgba[:, :3], col) and np.all(rgba[:, 3] == 255)
 
 
+def test_glb_unlit_material_is_declared():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    data = S.glb_bytes(v, np.array([[0, 1, 2]]), unlit=True)
+    (json_len,) = struct.unpack_from("<I", data, 12)
+    doc = json.loads(data[20 : 20 + json_len])
+    assert doc["extensionsUsed"] == ["KHR_materials_unlit"]
+    assert "KHR_materials_unlit" in doc["materials"][0]["extensions"]
+
+
+def test_baked_shading_follows_lamberts_law():
+    # a flat square facing the light, and one edge-on to it, both white
+    light = np.array([0.0, 0.0, -1.0])
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    white = np.full((4, 3), 200, np.uint8)
+    lit = S.shaded_colors(sq, faces, white, light=light, ambient=0.4)
+    assert np.all(lit == 200)  # |n . l| = 1 on either side
+    edge_on = S.shaded_colors(sq[:, [0, 2, 1]], faces, white, light=light, ambient=0.4)
+    assert np.all(edge_on == 80)  # ambient only
+    tilted = S.shaded_colors(sq * [1, 1, 0] + np.c_[0 * sq[:, 0], 0 * sq[:, 0], sq[:, 1]], faces, white, light=light, ambient=0.4)
+    assert np.allclose(tilted, np.round(200 * (0.4 + 0.6 / math.sqrt(2))), atol=1)  # 45 deg
+
+
 # ---------------------------------------------------------------------- robot geometry
 
 YAW90 = np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)])  # head points east

@@ -469,16 +469,41 @@ def coverage_vertex_colors(dm: DisplayMesh, face_values: np.ndarray) -> np.ndarr
     return np.where((c > 0)[:, None], heat, base)
 
 
+LIGHT_NED = np.array([-0.3, -0.4, -1.0]) / np.linalg.norm([-0.3, -0.4, -1.0])
+"""Unit direction toward the light baked into terrain colours: mostly from above, a little
+from the north-west, so vertical walls facing any way keep some relief."""
+
+
+def shaded_colors(vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray, *, light: np.ndarray = LIGHT_NED,
+                  ambient: float = 0.45) -> np.ndarray:
+    """(V, 3) uint8: ``colors`` times Lambert shading baked per vertex, ambient + (1 - ambient)
+    |n . light| with n the area-weighted vertex normal (|.|: both sides of an open surface are
+    lit). Drawn unlit, this shows the relief at a third of the per-pixel cost of the viewer's
+    physically based lighting in a software-rendered browser."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    tri = v[f]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 area: area weights
+    vn = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(vn, f[:, k], fn)
+    norm = np.linalg.norm(vn, axis=1)
+    vn = vn / np.where(norm > 0, norm, 1.0)[:, None]
+    shade = ambient + (1.0 - ambient) * np.abs(vn @ np.asarray(light, dtype=float))
+    return np.clip(np.round(np.asarray(colors, dtype=float) * shade[:, None]), 0, 255).astype(np.uint8)
+
+
 # -------------------------------------------------------------------------------- GLB
 
 _GL_FLOAT, _GL_UBYTE, _GL_UINT = 5126, 5121, 5125
 
 
 def glb_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None, *,
-              double_sided: bool = True, roughness: float = 0.9) -> bytes:
+              double_sided: bool = True, roughness: float = 0.9, unlit: bool = False) -> bytes:
     """A binary glTF 2.0 file of one triangle mesh: POSITION (float32), optional COLOR_0
     (RGB uint8 -> normalised RGBA), uint32 indices, one matte material (double-sided by
-    default: terrain is an open surface seen from both sides). Coordinates as given (the
+    default: terrain is an open surface seen from both sides; ``unlit`` adds
+    KHR_materials_unlit, for colours with shading baked in). Coordinates as given (the
     viewer places it under the NED node)."""
     v = np.ascontiguousarray(vertices, dtype=np.float32)
     f = np.ascontiguousarray(faces, dtype=np.uint32)
@@ -525,6 +550,9 @@ def glb_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray
         "bufferViews": views,
         "accessors": accessors,
     }
+    if unlit:
+        doc["extensionsUsed"] = ["KHR_materials_unlit"]
+        doc["materials"][0]["extensions"] = {"KHR_materials_unlit": {}}
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * ((-len(js)) % 4)
     binary = b"".join(chunks)

@@ -170,7 +170,8 @@ class _Terrain:
     """A terrain prepared for display once and shared by every client: the decimated mesh and
     its GLB, the full mesh for picking (ray caster built in the background)."""
 
-    def __init__(self, terrain_id: str, mesh: trimesh.Trimesh, cap: int, pool: concurrent.futures.Executor):
+    def __init__(self, terrain_id: str, mesh: trimesh.Trimesh, cap: int, pool: concurrent.futures.Executor,
+                 baked: bool = True):
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise ViewerError(f"terrain {terrain_id!r}: the backend returned {type(mesh).__name__} without faces")
         self.id = terrain_id
@@ -180,9 +181,16 @@ class _Terrain:
         self.bounds = np.array([v.min(axis=0), v.max(axis=0)])
         self.depth_range = (float(self.bounds[0, 2]), float(self.bounds[1, 2]))
         self.display = S.decimate(v, np.asarray(mesh.faces), cap)
-        self.glb = S.glb_bytes(self.display.vertices, self.display.faces, S.depth_colors(self.display.vertices))
+        self.baked = baked
+        self.glb = self._glb(S.depth_colors(self.display.vertices))
         self._picker = pool.submit(self._build_picker)
         self._heat: tuple[int, bytes] | None = None
+
+    def _glb(self, colors: np.ndarray) -> bytes:
+        dm = self.display
+        if self.baked:
+            colors = S.shaded_colors(dm.vertices, dm.faces, colors)
+        return S.glb_bytes(dm.vertices, dm.faces, colors, unlit=self.baked)
 
     def _build_picker(self):
         caster = RayCaster(self.mesh)
@@ -204,7 +212,7 @@ class _Terrain:
             raise ViewerError(f"coverage_faces: {values.shape[0]} values for terrain {self.id!r} with {self.n_faces} faces")
         if self._heat is not None and self._heat[0] == id(values):
             return self._heat[1]
-        glb = S.glb_bytes(self.display.vertices, self.display.faces, S.coverage_vertex_colors(self.display, values))
+        glb = self._glb(S.coverage_vertex_colors(self.display, values))
         self._heat = (id(values), glb)
         return glb
 
@@ -253,6 +261,9 @@ class Viewer:
         frustum_depth_m: depth drawn for the camera frustum (default the camera's max range).
         shadows: let the default light cast shadows (off: they triple the per-frame cost,
             which software-rendered browsers feel).
+        baked_terrain_shading: draw the terrain unlit with Lambert shading baked into its
+            colours (3x the frame rate of lit terrain in headless Chromium's software GL);
+            False lights it with the scene's lights.
     """
 
     def __init__(
@@ -268,6 +279,7 @@ class Viewer:
         plot_hz: float = 2.0,
         frustum_depth_m: float | None = None,
         shadows: bool = False,
+        baked_terrain_shading: bool = True,
     ):
         if not 0 < playback_hz <= MAX_PLAYBACK_HZ:
             raise ViewerError(f"playback_hz: must be in (0, {MAX_PLAYBACK_HZ}], got {playback_hz}")
@@ -281,6 +293,7 @@ class Viewer:
         self.plot_hz = float(plot_hz)
         self.frustum_depth_m = float(frustum_depth_m or self.camera.max_range_m)
         self.shadows = bool(shadows)
+        self.baked_terrain_shading = bool(baked_terrain_shading)
         t_max = max(t.max_thrust_n for t in robot.spec.thrusters)
         self.arrow_m_per_n = 0.8 / t_max  # full thrust draws a 0.8 m arrow
         self.server: viser.ViserServer | None = None
@@ -415,7 +428,7 @@ class Viewer:
                 return t
         mesh = self.backend.terrain_mesh(terrain_id)
         assert self._pool is not None, "viewer not started"
-        t = _Terrain(terrain_id, mesh, self.display_face_cap, self._pool)
+        t = _Terrain(terrain_id, mesh, self.display_face_cap, self._pool, baked=self.baked_terrain_shading)
         with self._terrains_lock:
             self._terrains[terrain_id] = t
             while len(self._terrains) > 3:
@@ -1081,7 +1094,8 @@ class _Client:
 
 
 def bench() -> dict[str, float]:
-    """Display preparation of a 1M-triangle wall (decimation + GLB), median of 3, ms."""
+    """Display preparation of a 1M-triangle wall (decimation to 200k faces, shading, GLB),
+    median of 3, ms."""
     from seasnake.world.collision import rough_wall
 
     mesh = rough_wall(1_000_000)
@@ -1089,6 +1103,6 @@ def bench() -> dict[str, float]:
     for _ in range(3):
         t0 = time.perf_counter()
         dm = S.decimate(mesh.vertices, mesh.faces, 200_000)
-        S.glb_bytes(dm.vertices, dm.faces, S.depth_colors(dm.vertices))
+        S.glb_bytes(dm.vertices, dm.faces, S.shaded_colors(dm.vertices, dm.faces, S.depth_colors(dm.vertices)), unlit=True)
         times.append(time.perf_counter() - t0)
     return {"viewer_display_prep_1m_faces_median_ms": 1e3 * float(np.median(times))}
