@@ -14,6 +14,7 @@ import shutil
 import socket
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -56,6 +57,7 @@ class MemoryBackend:
         self.mesh = load_terrain_file("terrain/steep_wall.ply", up="ned").mesh
         self.recording = synthetic_recording()
         self.saved: list[dict] = []
+        self.uploads: list[tuple[str, bytes]] = []
 
     def list_terrains(self):
         return [("steep_wall", "steep wall")]
@@ -64,7 +66,8 @@ class MemoryBackend:
         return self.mesh
 
     def upload_terrain(self, filename, content):
-        raise ValueError("uploads are not part of this test")
+        self.uploads.append((filename, content))
+        raise ValueError(f"terrain {filename!r} failed check 'format': not STL, PLY, OBJ or GLB")
 
     def list_runs(self):
         return [("run1", "synthetic run")]
@@ -234,6 +237,16 @@ def test_save_hands_the_backend_a_valid_mission(page1, viewer, backend):
 
 
 @needs_chromium
+def test_upload_goes_to_the_backend_and_its_error_is_shown(page1, backend):
+    page, _ = page1
+    page.locator("input[type=file]").set_input_files(
+        files=[{"name": "notes.txt", "mimeType": "text/plain", "buffer": b"not a mesh"}])
+    wait_for(lambda: backend.uploads, what="upload_terrain")
+    assert backend.uploads[-1] == ("notes.txt", b"not a mesh")
+    page.get_by_text("failed check 'format'").wait_for()
+
+
+@needs_chromium
 def test_reorder_and_delete_waypoints(page1, viewer):
     page, cid = page1
     before = viewer.drawing(cid)
@@ -245,6 +258,16 @@ def test_reorder_and_delete_waypoints(page1, viewer):
     wait_for(lambda: len(viewer.drawing(cid).points_ned) == 2, what="delete last")
     assert np.array_equal(viewer.drawing(cid).points_ned, before.points_ned[[0, 2]])
     page.get_by_text("2 waypoints").wait_for()
+    # a gizmo drag (its update event, as viser delivers it) moves the waypoint and its hit
+    c = viewer._client(cid)
+    d = viewer.drawing(cid)
+    moved = d.points_ned[1] + [0.5, 0.0, -1.0]
+    c._on_drag(1, c.wp_generation, SimpleNamespace(target=SimpleNamespace(position=tuple(moved))))
+    after = viewer.drawing(cid)
+    assert np.allclose(after.points_ned[1], moved) and np.allclose(after.hits_ned[1], d.hits_ned[1] + [0.5, 0.0, -1.0])
+    page.get_by_text(f"({moved[0]:.2f}, {moved[1]:.2f}, {moved[2]:.2f}) m").wait_for()  # the list item
+    c._on_drag(1, c.wp_generation - 1, SimpleNamespace(target=SimpleNamespace(position=(0.0, 0.0, 0.0))))
+    assert np.allclose(viewer.drawing(cid).points_ned[1], moved)  # a stale gizmo is ignored
     page.get_by_role("button", name="Clear").click()
     wait_for(lambda: len(viewer.drawing(cid).points_ned) == 0, what="clear")
     page.get_by_text("0 waypoints").wait_for()

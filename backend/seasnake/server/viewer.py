@@ -483,6 +483,7 @@ class _Client:
         self.points: list[np.ndarray] = []
         self.hits: list[np.ndarray] = []
         self.wp_nodes: list[Any] = []
+        self.wp_generation = 0
         self.stash: dict[str, tuple[list, list]] = {}  # unsaved drawings of other terrains
         self.mission_id: str | None = None
         # terrain
@@ -498,6 +499,7 @@ class _Client:
         self.last_plot = -1.0
         self.data = viewer.robot.model.createData()
         self.robot_nodes: dict[str, Any] = {}
+        self.heat_key: tuple | None = None  # (run, terrain) the heat-map node shows
         self.plots: list[tuple[Any, np.ndarray, list[np.ndarray], tuple[float, float]]] = []
         self.active_run: str | None = None
         self.last_poll = 0.0
@@ -746,10 +748,9 @@ class _Client:
             self._set_quietly(self.g_selected, 1)
             self._redraw_waypoints()
 
-    def _on_drag(self, index_of, event) -> None:
+    def _on_drag(self, i: int, generation: int, event) -> None:
         with self.lock:
-            i = index_of()
-            if i is None:
+            if generation != self.wp_generation or i >= len(self.points):
                 return
             new = np.asarray(event.target.position, dtype=float)
             self.hits[i] = self.hits[i] + (new - self.points[i])
@@ -765,20 +766,13 @@ class _Client:
             for node in self.wp_nodes:
                 node.remove()
             self.wp_nodes = []
+            self.wp_generation += 1
             sel = int(self.g_selected.value) - 1
             for i, p in enumerate(self.points):
                 name = f"/ned/draw/wp{i}"
                 tc = sc.add_transform_controls(name, scale=1.2, position=p, disable_rotations=True)
-                token = object()
-                tc._seasnake_token = token  # identifies this gizmo after a reorder
-
-                def index_of(token=token):
-                    for k, node in enumerate(self.wp_nodes):
-                        if getattr(node, "_seasnake_token", None) is token:
-                            return k
-                    return None
-
-                tc.on_update(lambda e, f=index_of: self._on_drag(f, e))
+                # a gizmo is waypoint i until the next rebuild; later drags of it are stale
+                tc.on_update(lambda e, i=i, gen=self.wp_generation: self._on_drag(i, gen, e))
                 sc.add_icosphere(f"{name}/ball", radius=0.25, color=(255, 40, 40) if i == sel else (255, 90, 170))
                 sc.add_label(f"{name}/label", f"{i + 1}", position=(0.0, 0.0, -0.5))
                 self.wp_nodes.append(tc)
@@ -959,9 +953,9 @@ class _Client:
                 and self.terrain_id is not None and self.g_heat.value)
         if show:
             glb = self.v.terrain(self.terrain_id).heat_glb(pb.coverage_faces)
-            if handle is None or getattr(handle, "_seasnake_key", None) != (self.run_id, self.terrain_id):
+            if handle is None or self.heat_key != (self.run_id, self.terrain_id):
                 handle = sc.add_glb("/ned/heat", glb, cast_shadow=False, receive_shadow=False)
-                handle._seasnake_key = (self.run_id, self.terrain_id)
+                self.heat_key = (self.run_id, self.terrain_id)
             handle.visible = True
         elif handle is not None:
             handle.visible = False
