@@ -606,7 +606,7 @@ def _convex_order_problem(ne: np.ndarray) -> str | None:
     cross = np.array(cross)
     if np.any(np.abs(cross) < 1e-9):
         i = int(np.argmin(np.abs(cross)))
-        return f"points {(i + 1) % k + 1} lies on the line through its neighbours"
+        return f"point {(i + 1) % k + 1} lies on the line through its neighbours"
     if not (np.all(cross > 0) or np.all(cross < 0)):
         major = np.sign(np.sum(np.sign(cross)))
         i = int(np.flatnonzero(np.sign(cross) != major)[0])
