@@ -288,7 +288,7 @@ def test_mcap_summary_metadata_and_attachment(exported):
 
 
 def test_mcap_messages_match_their_schemas(exported):
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema  # a test extra
     _, (reader, msgs) = exported
     schemas = reader.get_summary().schemas
     validators = {}

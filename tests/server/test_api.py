@@ -329,7 +329,6 @@ def test_restart_finds_everything_and_shows_the_stopped_run_interrupted(data):
 def test_the_viewer_runs_beside_the_api_over_the_same_store(data):
     """With a viewer port, the lifespan starts viser; its backend sees what the API stored,
     saves missions and starts runs through the same validation and worker."""
-    pytest.importorskip("seasnake.server.viewer")
     with TestClient(app_for(data, viewer_port=0)) as c:
         v = c.get("/api/viewer").json()
         assert v["enabled"] and v["port"] > 0 and v["url"].endswith(f":{v['port']}/")
