@@ -50,7 +50,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from seasnake.errors import SeasnakeError
-from seasnake.mission.recording import Recording, write_atomic
+from seasnake.mission.recording import Recording, plain_json, write_atomic
 
 T_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 WORLD_FRAME = "world"
@@ -399,23 +399,6 @@ def _mesh_arrays(terrain_mesh) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
-def _jsonable(x: Any) -> Any:
-    """Plain JSON values: numpy scalars/arrays unwrapped, non-finite floats -> None."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if x is None or isinstance(x, (bool, int, str)):
-        return x
-    return str(x)
-
-
 def _dumps(obj: Any) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
@@ -607,11 +590,11 @@ def mcap_bytes(
         put(TOPIC_STATE, n_i, state)
     flush_events(math.inf)
 
-    summary = _jsonable(dict(recording.summary))
-    meta = _jsonable(dict(recording.meta))
+    summary = plain_json(dict(recording.summary))
+    meta = plain_json(dict(recording.meta))
     w.add_metadata("seasnake.summary", {k: json.dumps(v) for k, v in summary.items()})
     w.add_metadata("seasnake.meta", {k: json.dumps(v) for k, v in meta.items()})
-    header = _jsonable(recording.header())
+    header = plain_json(recording.header())
     w.add_attachment(create_time=time.time_ns(), log_time=ns0, name="recording_header.json", media_type="application/json", data=_dumps(header))
     w.finish()
     return buf.getvalue()

@@ -9,27 +9,12 @@ from __future__ import annotations
 
 import io
 import json
-import math
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from seasnake.mission.recording import write_atomic
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
+from seasnake.mission.recording import plain_json, write_atomic
 
 
 def summary_json(summary: dict, meta: dict | None = None) -> bytes:
@@ -37,7 +22,7 @@ def summary_json(summary: dict, meta: dict | None = None) -> bytes:
     doc = dict(summary)
     if meta is not None:
         doc["run"] = {k: meta[k] for k in ("mission", "seed", "status", "reason", "last_good_time_s", "terrain", "failed_thrusters") if k in meta}
-    return json.dumps(_jsonable(doc), indent=2, allow_nan=False).encode()
+    return json.dumps(plain_json(doc), indent=2, allow_nan=False).encode()
 
 
 def write_run_outputs(

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -173,6 +174,24 @@ class Recording:
             raise RecordingError(f"{p}: not a seasnake recording ({exc})") from None
         events = tuple(Event(**e) for e in header["events"])
         return cls(data, cols, events, header["meta"], header["summary"])
+
+
+def plain_json(x: Any) -> Any:
+    """Plain JSON values of summaries, events and meta: numpy scalars and arrays unwrapped,
+    non-finite floats -> None (JSON has no NaN), tuples -> lists, unknown objects -> str."""
+    if isinstance(x, dict):
+        return {str(k): plain_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain_json(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain_json(x.tolist())
+    if isinstance(x, np.generic):
+        return plain_json(x.item())
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if x is None or isinstance(x, (bool, int, str)):
+        return x
+    return str(x)
 
 
 def write_atomic(path: Path, content: bytes) -> Path:

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import multiprocessing as mp
 import multiprocessing.connection as mpc
 import threading
@@ -42,6 +41,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from seasnake.errors import SeasnakeError
+from seasnake.mission.recording import plain_json
 from seasnake.mission.store import ConflictError, NotFoundError, Store, StoreError
 
 log = logging.getLogger("seasnake.server.worker")
@@ -105,22 +105,9 @@ def _write_outputs(result, out_dir: Path, robot, world, spec, plots: bool) -> tu
         result.recording.save_npz(out_dir / "recording.npz")
     if not (out_dir / "summary.json").is_file():
         summary = {**result.summary, "status": result.status, "reason": result.reason}
-        write_atomic(out_dir / "summary.json", json.dumps(_plain(summary), indent=1).encode())
+        write_atomic(out_dir / "summary.json", json.dumps(plain_json(summary), indent=1).encode())
     names = sorted(p.name for p in out_dir.iterdir() if p.is_file() and not p.name.startswith("."))
     return names, err
-
-
-def _plain(v: Any) -> Any:
-    """JSON values (non-finite floats -> None, numpy via tolist)."""
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if hasattr(v, "tolist"):
-        return _plain(v.tolist())
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def child_main(job: dict, conn, cancel) -> None:
@@ -161,7 +148,7 @@ def child_main(job: dict, conn, cancel) -> None:
         if result.status == "cancelled" and not reason:
             reason = "cancelled"
         _send(conn, {"type": "result", "status": result.status, "reason": reason,
-                     "last_good_time_s": float(result.last_good_time_s), "summary": _plain(summary),
+                     "last_good_time_s": float(result.last_good_time_s), "summary": plain_json(summary),
                      "files": files})
     except BaseException as exc:  # anything else: the run fails with the reason, never silently
         tb = traceback.format_exc(limit=6)
