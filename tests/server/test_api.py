@@ -413,3 +413,14 @@ def test_serve_answers_on_loopback_and_stops_cleanly(tmp_path):
         out, _ = p.communicate(timeout=30)
     assert p.returncode == 0, out
     assert f"dashboard http://127.0.0.1:{port}/" in out and "Application shutdown complete" in out
+
+
+def test_openapi_docs_page_is_served_without_a_cdn(client):
+    page = client.get("/docs")
+    assert page.status_code == 200
+    assert "/docs-assets/swagger-ui-bundle.js" in page.text and "//cdn" not in page.text
+    js = client.get("/docs-assets/swagger-ui-bundle.js")
+    assert js.status_code == 200 and len(js.content) > 100_000
+    assert client.get("/docs-assets/swagger-ui.css").status_code == 200
+    spec = client.get("/openapi.json").json()
+    assert "/api/runs" in spec["paths"] and "/api/terrains" in spec["paths"]

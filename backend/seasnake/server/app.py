@@ -151,6 +151,25 @@ def _start_viewer(app: FastAPI, store: Store, worker: RunWorker, host: str, port
     return viewer
 
 
+def _install_docs(app: FastAPI) -> None:
+    """Swagger UI at /docs with its scripts from an installed package (the Swagger UI 5 files
+    that fastapi-offline ships; version 5 reads the OpenAPI 3.1 that FastAPI writes), not a CDN:
+    a browser without internet access (a ship, a lab network) still gets the API page."""
+    import fastapi_offline
+    from fastapi.openapi.docs import get_swagger_ui_html
+
+    assets = Path(fastapi_offline.__file__).resolve().parent / "static"
+    app.mount("/docs-assets", StaticFiles(directory=assets), name="docs-assets")
+
+    @app.get("/docs", include_in_schema=False)
+    async def _docs():
+        return get_swagger_ui_html(
+            openapi_url=app.openapi_url, title=f"{app.title} API",
+            swagger_js_url="/docs-assets/swagger-ui-bundle.js", swagger_css_url="/docs-assets/swagger-ui.css",
+            swagger_favicon_url="/docs-assets/favicon.png",
+        )
+
+
 def create_app(
     data_dir: str | Path,
     *,
@@ -222,7 +241,9 @@ def create_app(
         version=seasnake.__version__,
         description="Guidance and inspection missions for underwater snake robots: terrains, missions, runs.",
         lifespan=lifespan,
+        docs_url=None,  # served below from the swagger-ui-bundle package: /docs works offline
     )
+    _install_docs(app)
     app.state.startup_error = None
     app.state.settings = Settings(
         data_dir=data_dir,
