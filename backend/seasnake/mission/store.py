@@ -926,6 +926,9 @@ class Store:
         for p in sorted(missions_dir.glob("*.yaml")):
             specs.append((p, load_mission(p)))
         names = {m.name for m in meshes}
+        # the first mission's terrain first (demo_wall_mapping: the viewer opens on the demo wall)
+        lead = next((Path(sp.terrain).name for _, sp in specs if sp.terrain is not None), None)
+        meshes.sort(key=lambda m: (m.name != lead, m.name))
         for p, spec in specs:
             if spec.terrain is not None and Path(spec.terrain).name not in names:
                 raise StoreError(f"{p}: terrain: {spec.terrain!r} is not one of the example terrains {sorted(names)}")
