@@ -22,7 +22,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -136,7 +135,7 @@ def start_server(tmp: Path, page) -> Server:
            "--viewer-port", str(viewer_port), "--data-dir", str(data)]
     with open(log_path, "wb") as log:
         t0 = time.perf_counter()
-        # unbuffered: uvicorn re-raises SIGTERM after its clean shutdown, which skips the flush
+        # unbuffered: the log is read while the server runs
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     srv = Server(base=f"http://127.0.0.1:{port}", proc=proc, log_path=log_path, data_dir=data)
     try:
@@ -306,9 +305,9 @@ def served(browser, artifacts, tmp_path_factory):
         finally:
             if srv is not None:
                 code = stop_server(srv)
-                # uvicorn shuts down cleanly on SIGTERM, then re-raises it: -15 is a clean stop
-                if code not in (0, -signal.SIGTERM) or "Application shutdown complete" not in srv.log():
-                    print(f"seasnake serve did not stop cleanly (exit code {code}); log tail:\n{srv.log()[-3000:]}")
+                # SIGTERM is a clean stop: the lifespan closes the worker, viewer and store, exit 0
+                assert code == 0 and "Application shutdown complete" in srv.log(), (
+                    f"seasnake serve did not stop cleanly (exit code {code}); log tail:\n{srv.log()[-3000:]}")
 
 
 # ------------------------------------------------------------------------------- tests

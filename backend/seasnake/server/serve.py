@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 import socket
+import threading
 from pathlib import Path
 
 from seasnake.errors import SeasnakeError
@@ -73,6 +75,14 @@ def _url(host: str, port: int) -> str:
     return f"http://{shown}:{port}/"
 
 
+class _Stopped(Exception):
+    """SIGTERM after uvicorn's clean shutdown."""
+
+
+def _raise_stopped(signum, frame):
+    raise _Stopped()
+
+
 def serve(
     host: str = "127.0.0.1",
     port: int = 8000,
@@ -106,15 +116,22 @@ def serve(
         viewer = f", 3D viewer {_url(host, viewer_port)}" if viewer_port is not None else ""
         print(f"seasnake: dashboard {_url(host, port)} (API docs {_url(host, port)}docs{viewer}); data in {data}",
               flush=True)
+        # uvicorn shuts down cleanly on SIGINT/SIGTERM, then re-raises the signal to the handler
+        # that was installed before it: make SIGTERM end like Ctrl-C (exit 0), not kill us
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, _raise_stopped) if main else None
         try:
             server.run(sockets=[sock])
-        except KeyboardInterrupt:
-            pass  # uvicorn shut down cleanly, then re-raised the Ctrl-C it had captured
+        except (KeyboardInterrupt, _Stopped):
+            pass  # a clean shutdown asked by Ctrl-C or SIGTERM
         except SystemExit as exc:  # uvicorn exits this way when the lifespan fails
             err = app.state.startup_error
             if err is not None:
                 raise ServeError(f"seasnake serve could not start: {err}") from err
             raise ServeError(f"seasnake serve stopped: uvicorn exited with code {exc.code}") from None
+        finally:
+            if main:
+                signal.signal(signal.SIGTERM, previous)
     finally:
         sock.close()
     err = app.state.startup_error

@@ -1055,7 +1055,7 @@ class _Client:
             n["camera"].position = fr.position
             n["camera"].wxyz = fr.wxyz
             self.g_pose.content = S.head_text(smp.t, pose.head)
-            self._set_quietly(self.g_time, float(np.clip(round(smp.t / self.g_time.step) * self.g_time.step, self.g_time.min, self.g_time.max)))
+            self._set_quietly(self.g_time, round(float(np.clip(round(smp.t / self.g_time.step) * self.g_time.step, self.g_time.min, self.g_time.max)), 6))
             if self.g_follow.value:
                 self._follow(pose.head)
             now = time.monotonic()
