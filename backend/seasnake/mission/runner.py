@@ -6,8 +6,8 @@ segments in order with the closed loops of ``seasnake.sim`` (guidance, controlle
 allocation, thrusters, dynamics, sensors), measures clearance and coverage, and returns a
 ``RunResult`` holding a ``Recording`` whether the run completed, was cancelled or failed.
 
-Continuity: a joystick, waypoints, lawnmower or transit segment starts from the state the
-previous segment ended in. A wall-mapping or pipeline segment starts on its pattern (the
+Continuity: a joystick, waypoints or transit segment starts from the state the previous
+segment ended in. A lawnmower, wall-mapping or pipeline segment starts on its pattern (the
 robot placed at the pattern's start, in the pattern's shape, at rest), as its guidance
 assumes; when that is more than 1 m from where the previous segment ended, a warning event
 says so (put a transit before it to fly there).
