@@ -182,3 +182,21 @@ def test_recording_rejects_inconsistent_columns():
     data["thrust"] = np.zeros((n, 11))
     with pytest.raises(RecordingError, match="'thrust'"):
         Recording(data)
+
+
+def test_inside_terrain_votes_over_upward_rays():
+    """Below the seabed, inside the pipe and inside the wall's rock are 'inside'; water above,
+    beside the wall and under its overhang is not. Under the embedded pipe the seabed is cut
+    away (a gap in the surface): a single vertical ray meets the pipe's underside from the
+    water side there, the tilted rays meet the seabed from below and outvote it."""
+    from seasnake.mission.runner import World
+    from seasnake.world.terrain import load_terrain_file
+
+    pipe = World(load_terrain_file(REPO / "terrain" / "pipeline.ply", up="ned"))
+    # pipe axis at (0, 0, 19.67), radius 0.25; seabed near 20 m
+    got = pipe.inside(np.array([[0, 0, 25.0], [0, 0, 19.5], [0, 0, 19.3], [-10, -5, 22.0], [-10, -5, 15.0]]))
+    assert got.tolist() == [True, True, False, True, False]
+    wall = World(load_terrain_file(REPO / "terrain" / "steep_wall.ply", up="ned"))
+    # at n = 0 the face is at e = 0.19 m (5 m deep) and e = 0.45 m (8 m: it overhangs); seabed 30 m
+    got = wall.inside(np.array([[0, -2.5, 5.0], [0, 3.0, 5.0], [0, 0.3, 8.0], [0, 1.0, 8.0], [0, -4.0, 31.0], [0, -4.0, 29.0]]))
+    assert got.tolist() == [False, True, False, True, True, False]

@@ -106,16 +106,25 @@ class World:
             self._cache["caster"] = RayCaster(self.mesh)
         return self._cache["caster"]
 
+    # rays of the inside test: straight up and four tilted 30 deg from it (NED, unit)
+    _UP_RAYS = np.array([[0.0, 0.0, -1.0]] + [[0.5 * c, 0.5 * s, -math.sqrt(0.75)] for c, s in ((1, 0), (-1, 0), (0, 1), (0, -1))])
+
     def inside(self, points: np.ndarray) -> np.ndarray:
-        """(N,) bool: points below the terrain surface. A ray straight up from a point inside
-        leaves through the back of the first face it meets (faces oriented toward the water)."""
+        """(N,) bool: points below the terrain surface. A ray upward from a point inside
+        leaves through the back of the first face it meets (faces oriented toward the water):
+        ray . n > 0. Five upward rays vote (a majority of those that hit decides), so a gap in
+        the surface, such as the seabed cut away under an embedded pipe, does not let a point
+        under it pass as water; a point no ray hits is above everything: water."""
         P = np.atleast_2d(np.asarray(points, float))
-        up = np.broadcast_to(np.array([0.0, 0.0, -1.0]), P.shape)
-        hits = self.caster().first_hits(P, up)
-        out = np.zeros(len(P), bool)
-        ok = hits.face >= 0
-        out[ok] = self.mesh.face_normals[hits.face[ok], 2] < 0.0  # ray (0, 0, -1) . n > 0
-        return out
+        k = len(self._UP_RAYS)
+        O = np.repeat(P, k, axis=0)
+        D = np.tile(self._UP_RAYS, (len(P), 1))
+        hits = self.caster().first_hits(O, D)
+        hit = hits.face >= 0
+        back = np.zeros(len(O), bool)
+        back[hit] = np.einsum("ij,ij->i", self.mesh.face_normals[hits.face[hit]], D[hit]) > 0.0
+        n_hit, n_back = hit.reshape(-1, k).sum(1), back.reshape(-1, k).sum(1)
+        return 2 * n_back > n_hit
 
     def seabed_depth(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
         """(N,) depth of the first surface below (n, e) seen from the sea surface, m."""
