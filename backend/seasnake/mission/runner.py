@@ -11,6 +11,8 @@ segment ended in. A lawnmower, wall-mapping or pipeline segment starts on its pa
 robot placed at the pattern's start, in the pattern's shape, at rest), as its guidance
 assumes; when that is more than 1 m from where the previous segment ended, a warning event
 says so (put a transit before it to fly there).
+At a join the thrusters restart from rest (their shaft state is not carried over; with the
+first-order thruster model of the robot file that is a 0.05 s lag).
 Determinism: all randomness (current, sensor noise, planner) comes from the mission seed
 (segment k uses seed + k), so a mission and seed give identical recordings.
 """
@@ -913,7 +915,7 @@ def summarise(rec: Recording, outputs, ctx: _Context, status: str, reason: str |
         "distance_m": float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0,
         "energy_J": energy,
         "thrust_impulse_Ns": impulse,
-        "coverage": float(min(cov)) if cov else None,
+        "coverage": float(min(cov)) if cov else None,  # the lowest of the segments' target coverages
         "min_clearance_m": float(np.nanmin(clear)) if np.any(np.isfinite(clear)) else None,
         "cross_track_rms_m": _rms(rec["cross_track"]),
         "cross_track_max_m": _max_abs(rec["cross_track"]),
