@@ -187,6 +187,21 @@ def _context(start_method: str):
     return ctx
 
 
+def _alive(process) -> bool:
+    """is_alive() of a child that may already be closed (a closed one is not alive)."""
+    try:
+        return process.is_alive()
+    except ValueError:
+        return False
+
+
+def _join(process, timeout_s: float) -> None:
+    try:
+        process.join(timeout=timeout_s)
+    except ValueError:
+        pass  # closed: it was reaped already
+
+
 class RunWorker:
     """Executes queued runs of ``store`` in child processes, at most ``max_workers`` at a time
     (default 1: this leaves a core for the API and the viewer on a 2-core machine).
@@ -276,23 +291,26 @@ class RunWorker:
             if self._closed:
                 return
             self._closed = True
-            active = list(self._active.values())
         self._stopping.set()
         self._wake()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+        # read the children only now: the supervisor may have reaped (and closed) some of them
+        # while it was stopping, and a closed Process object cannot be joined
+        with self._lock:
+            active = list(self._active.values())
         for a in active:
             a.cancel.set()
         deadline = time.monotonic() + self.shutdown_grace_s
         for a in active:
-            a.process.join(timeout=max(0.0, deadline - time.monotonic()))
+            _join(a.process, max(0.0, deadline - time.monotonic()))
         for a in active:
-            if a.process.is_alive():
+            if _alive(a.process):
                 a.process.terminate()
-                a.process.join(timeout=2.0)
-            if a.process.is_alive():
+                _join(a.process, 2.0)
+            if _alive(a.process):
                 a.process.kill()
-                a.process.join(timeout=2.0)
+                _join(a.process, 2.0)
             self._release(a)
         with self._lock:
             self._active.clear()
