@@ -464,9 +464,9 @@ class RunWorker:
             self._finish(a.run_id, "failed",
                          error=f"the worker process exited with code {code} before reporting a result",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
-        self._release(a)
-        with self._lock:
+        with self._lock:  # out of the active set before its Process object is closed (pids())
             self._active.pop(a.run_id, None)
+        self._release(a)
 
     def _release(self, a: _Active) -> None:
         try:
