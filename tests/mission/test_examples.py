@@ -80,6 +80,9 @@ def test_pipeline_inspection_meets_check_3(pipeline):
     assert seg["lateral_rms_m"] <= 0.15
     assert seg["coverage"] >= 0.90
     assert pipeline.summary["collisions"] == 0 and pipeline.summary["min_clearance_m"] > 0.0
+    # the recorded cross-track is the lateral error over the pipe (NaN in the turn beyond its end)
+    assert pipeline.summary["cross_track_rms_m"] <= 0.15
+    assert np.isnan(pipeline.recording["cross_track"]).any()
     # one side sees at most about two thirds of the upper half; the pass back adds the rest
     assert 0.4 <= seg["coverage_pass1"] <= 0.70
     assert seg["coverage"] - seg["coverage_pass1"] >= 0.25

@@ -595,13 +595,18 @@ def _sim_pipeline(ctx: _Context, ps: PlannedSegment, state: State, t0: float) ->
     run = run_inspection(
         ctx.plant, ref, settings, caster, ctx.world.collider(ctx.robot), cmap, progress=ctx.pattern_clock, guard=ctx.guard
     )
-    # cross-track: link 3's horizontal offset from the pipe axis (the lateral error)
+    # cross-track: link 3's horizontal offset from the pipe axis (the lateral error), while it
+    # is over the pipe (its foot strictly inside the centreline); NaN in the overrun and turn
     data = ctx.robot.model.createData()
     p3 = np.zeros((len(run.q), 3))
     for i, q in enumerate(run.q):
         pin.framesForwardKinematics(ctx.robot.model, data, q)
         p3[i] = data.oMf[ctx.robot.link_frame_ids[2]].translation
-    lat = _horizontal_offsets(p3, ps.data["centre"])[0] if len(run.q) else np.zeros(0)
+    if len(run.q):
+        lat, u = _horizontal_offsets(p3, ps.data["centre"])
+        lat = np.where((u > 0.0) & (u < len(ps.data["centre"]) - 1), lat, np.nan)
+    else:
+        lat = np.zeros(0)
     out = _from_inspection(ctx, run, ps, None, cross_track=lat)
     if len(run.t):
         out.events[:0] = _start_warning(state, run.q[0], ps.name)
