@@ -356,34 +356,50 @@ def _end_state(plant: Plant, t, q, zeta) -> State | None:
     return State(0.0, np.array(q[-1]), np.array(zeta[-1]), np.zeros(plant.thrusters.n))
 
 
-def _monitor_posthoc(ctx: _Context, out: SegmentOutput, target: np.ndarray | None = None) -> SegmentOutput:
-    """Clearance (and the coverage of ``target`` faces by the head camera) every
-    monitor_period_s of a segment whose loop does not measure them itself."""
+def _monitor_posthoc(ctx: _Context, out: SegmentOutput) -> SegmentOutput:
+    """Clearance every monitor_period_s of a segment whose loop does not measure it itself
+    (no target surface: coverage and stand-off are NaN)."""
     if ctx.world.terrain is None or len(out.t) == 0:
         return out
-    dt = ctx.plant.dt
-    every = max(1, int(round(ctx.settings.monitor_period_s / dt)))
+    every = max(1, int(round(ctx.settings.monitor_period_s / ctx.plant.dt)))
     idx = np.arange(0, len(out.t), every)
     col = ctx.world.collider(ctx.robot)
-    clear = [col.clearance(out.q[i]) for i in idx]
     out.t_mon = out.t[idx]
-    out.clearance = np.array([c.distance_m for c in clear])
-    if target is not None and len(target):
-        from seasnake.sim.inspection import camera_pose
-        from seasnake.world.coverage import CoverageMap
-
-        cam_offset = np.asarray(ctx.robot.spec.geometry.camera_position_m, float)
-        cmap = CoverageMap(ctx.world.mesh, target, _camera(ctx.spec), caster=ctx.world.caster())
-        cov = []
-        for i in idx:
-            cmap.update(camera_pose(out.q[i], cam_offset))
-            cov.append(cmap.coverage_fraction())
-        out.coverage = np.array(cov)
-        out.face_seen = cmap.face_values()
-        out.figures["coverage"] = float(cov[-1])
-    else:
-        out.coverage = _nan(len(idx))
+    out.clearance = np.array([col.clearance(out.q[i]).distance_m for i in idx])
+    out.coverage = _nan(len(idx))
     out.standoff_error = _nan(len(idx))
+    return out
+
+
+def record_rows(n: int, plant_dt: float, settings: RunnerSettings) -> np.ndarray:
+    """Indices of the control steps a segment of n steps keeps in the Recording: every
+    record_period_s, and the segment's last state."""
+    if n == 0:
+        return np.zeros(0, int)
+    idx = np.arange(0, n, max(1, int(round(settings.record_period_s / plant_dt))))
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def _horizontal_error_at_rows(ctx: _Context, Q: np.ndarray, frame_id: int, polyline: np.ndarray, inside_only: bool = False) -> np.ndarray:
+    """(n,) signed horizontal distance of a robot frame from a polyline, at the recorded rows
+    only (NaN at the others, which the Recording drops): forward kinematics and the distance
+    search are not worth doing at every control step. inside_only: NaN where the frame's foot
+    lies at or beyond the polyline's ends."""
+    from seasnake.sim.pipeline import _horizontal_offsets
+
+    out = _nan(len(Q))
+    rows = record_rows(len(Q), ctx.plant.dt, ctx.settings)
+    if len(rows) == 0:
+        return out
+    data = ctx.robot.model.createData()
+    P = np.zeros((len(rows), 3))
+    for j, i in enumerate(rows):
+        pin.framesForwardKinematics(ctx.robot.model, data, Q[i])
+        P[j] = data.oMf[frame_id].translation
+    e, u = _horizontal_offsets(P, polyline)
+    if inside_only:
+        e = np.where((u > 0.0) & (u < len(polyline) - 1), e, np.nan)
+    out[rows] = e
     return out
 
 
@@ -458,7 +474,7 @@ def _sim_lawnmower(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -
     attitude, which LOS guidance would do)."""
     from seasnake.guidance.trajectory import BodyTrack, PolylineTrajectory
     from seasnake.sim.inspection import InspectionSettings, run_inspection
-    from seasnake.sim.pipeline import DOWN, _horizontal_offsets
+    from seasnake.sim.pipeline import DOWN
     from seasnake.world.coverage import CoverageMap
 
     seg = ctx.spec.segments[ps.index]
@@ -479,11 +495,7 @@ def _sim_lawnmower(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -
         progress=ctx.pattern_clock, guard=ctx.guard,
     )
     # cross-track: the camera's horizontal distance from its line
-    cam = np.zeros((len(run.q), 3))
-    for i, q in enumerate(run.q):
-        pin.framesForwardKinematics(ctx.robot.model, data, q)
-        cam[i] = data.oMf[ctx.robot.camera_frame_id].translation
-    ct = _horizontal_offsets(cam, ps.data["points"])[0] if len(run.q) else np.zeros(0)
+    ct = _horizontal_error_at_rows(ctx, run.q, ctx.robot.camera_frame_id, ps.data["points"])
     out = _from_inspection(ctx, run, ps, None, cross_track=ct)
     if len(run.t):
         out.events[:0] = _start_warning(state, run.q[0], ps.name)
@@ -574,7 +586,7 @@ def _sim_wall(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -> Seg
 
 def _sim_pipeline(ctx: _Context, ps: PlannedSegment, state: State, t0: float) -> SegmentOutput:
     from seasnake.sim.inspection import InspectionSettings, run_inspection
-    from seasnake.sim.pipeline import DOWN, _figures, _horizontal_offsets, camera_geometry
+    from seasnake.sim.pipeline import DOWN, _figures, camera_geometry
     from seasnake.world.coverage import CoverageMap
 
     seg = ctx.spec.segments[ps.index]
@@ -597,16 +609,7 @@ def _sim_pipeline(ctx: _Context, ps: PlannedSegment, state: State, t0: float) ->
     )
     # cross-track: link 3's horizontal offset from the pipe axis (the lateral error), while it
     # is over the pipe (its foot strictly inside the centreline); NaN in the overrun and turn
-    data = ctx.robot.model.createData()
-    p3 = np.zeros((len(run.q), 3))
-    for i, q in enumerate(run.q):
-        pin.framesForwardKinematics(ctx.robot.model, data, q)
-        p3[i] = data.oMf[ctx.robot.link_frame_ids[2]].translation
-    if len(run.q):
-        lat, u = _horizontal_offsets(p3, ps.data["centre"])
-        lat = np.where((u > 0.0) & (u < len(ps.data["centre"]) - 1), lat, np.nan)
-    else:
-        lat = np.zeros(0)
+    lat = _horizontal_error_at_rows(ctx, run.q, ctx.robot.link_frame_ids[2], ps.data["centre"], inside_only=True)
     out = _from_inspection(ctx, run, ps, None, cross_track=lat)
     if len(run.t):
         out.events[:0] = _start_warning(state, run.q[0], ps.name)
@@ -809,12 +812,9 @@ def _assemble(ctx: _Context, plan: MissionPlan, outputs, status, reason, wall_s)
         events.append(Event(t0, "segment_start", f"{ps.name} starts", ps.index))
         for kind, msg in out.events:
             events.append(Event(t0, kind, f"{ps.name}: {msg}", ps.index))
-        n = len(out.t)
-        if n == 0:
+        if len(out.t) == 0:
             continue
-        idx = np.arange(0, n, every)
-        if idx[-1] != n - 1:
-            idx = np.append(idx, n - 1)  # keep the segment's last state
+        idx = record_rows(len(out.t), dt, ctx.settings)
         t = out.t[idx]
         q = out.q[idx]
         cols["t"].append(t0 + t)
@@ -902,7 +902,7 @@ def summarise(rec: Recording, outputs, ctx: _Context, status: str, reason: str |
     segs = []
     for ps, t0, out in outputs:
         s = {"index": ps.index, "type": ps.kind, "duration_s": float(out.t[-1]) if len(out.t) else 0.0}
-        s.update({k: v for k, v in out.figures.items()})
+        s.update(out.figures)
         if np.any(np.isfinite(out.cross_track)):
             s["cross_track_rms_m"], s["cross_track_max_m"] = _rms(out.cross_track), _max_abs(out.cross_track)
         if len(out.clearance):
