@@ -39,10 +39,10 @@ def cylinder_spec(length_m: float = 1.185, radius_m: float = 0.10, mass_kg: floa
     d["mass"]["total_dry_mass_kg"] = mass_kg
     d["mass"]["cb_offset_m"] = [0.0, 0.0, 0.0]
     d["thrusters"] = [
-        {"name": "x", "link": 1, "position_m": [0.0, 0.0, 0.0], "axis": [1.0, 0.0, 0.0], "max_thrust_n": 1e4},
-        {"name": "y+", "link": 1, "position_m": [a_m, 0.0, 0.0], "axis": [0.0, 1.0, 0.0], "max_thrust_n": 1e4},
-        {"name": "y-", "link": 1, "position_m": [-a_m, 0.0, 0.0], "axis": [0.0, 1.0, 0.0], "max_thrust_n": 1e4},
-        {"name": "z+", "link": 1, "position_m": [a_m, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "max_thrust_n": 1e4},
-        {"name": "z-", "link": 1, "position_m": [-a_m, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "max_thrust_n": 1e4},
+        {"name": "x", "link": 1, "position_m": [0.0, 0.0, 0.0], "axis": [1.0, 0.0, 0.0], "max_thrust_n": 1e4, "max_reverse_thrust_n": 1e4},
+        {"name": "y+", "link": 1, "position_m": [a_m, 0.0, 0.0], "axis": [0.0, 1.0, 0.0], "max_thrust_n": 1e4, "max_reverse_thrust_n": 1e4},
+        {"name": "y-", "link": 1, "position_m": [-a_m, 0.0, 0.0], "axis": [0.0, 1.0, 0.0], "max_thrust_n": 1e4, "max_reverse_thrust_n": 1e4},
+        {"name": "z+", "link": 1, "position_m": [a_m, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "max_thrust_n": 1e4, "max_reverse_thrust_n": 1e4},
+        {"name": "z-", "link": 1, "position_m": [-a_m, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "max_thrust_n": 1e4, "max_reverse_thrust_n": 1e4},
     ]
     return parse_robot(d, "cylinder (test)")

@@ -58,15 +58,15 @@ def test_bad_parameters_are_named(kw, field):
 
 
 def test_current_drifts_the_robot_and_is_reproducible(robot):
-    """A closed-loop run at rest (zero joystick) in a northward current is pushed north,
-    identically for the same seed."""
+    """A closed-loop run at rest (zero joystick) in an eastward current (broadside to the
+    north-facing robot) is pushed east, identically for the same seed."""
     from seasnake.physics.simulator import Plant
     from seasnake.sim.joystick import ClosedLoopSettings, run_joystick
 
-    p = CurrentParams(mean_speed_m_s=0.2, std_m_s=0.02, time_constant_s=10.0)
+    p = CurrentParams(mean_speed_m_s=0.2, std_m_s=0.02, time_constant_s=10.0, beta_rad=np.pi / 2)
     settings = ClosedLoopSettings(robot.straight(), current=p, seed=5)
     plant = Plant.create(robot)
     a = run_joystick(plant, (), 5.0, settings)
     b = run_joystick(plant, (), 5.0, settings)
     assert np.array_equal(a.q, b.q)
-    assert a.p_n[-1, 0] > 0.05  # speed controller holds nu = 0 only through its feedback
+    assert a.p_n[-1, 1] > 0.05  # speed controller holds nu = 0 only through its feedback

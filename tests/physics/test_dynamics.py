@@ -47,9 +47,12 @@ def test_mass_matrix_spd_and_rigid_part_equals_crba(robot, seed):
     np.testing.assert_allclose(rigid.mass_matrix(q), M_crba, rtol=0, atol=1e-10)
 
 
-def test_compiled_kernel_equals_pinocchio_reference(robot):
+@pytest.mark.parametrize("profile", ["physical", "thesis_eq260"])
+def test_compiled_kernel_equals_pinocchio_reference(robot, profile):
     """The compiled chain pass and the Pinocchio-based reference give the same zeta_dot with
-    thrust, joint torques and current: two implementations of eq. 2.76."""
+    thrust, joint torques and current: two implementations of eq. 2.76, in both damping
+    profiles (the physical one adds the axial drag at the link centres)."""
+    robot = build_model(robot.spec.with_hydrodynamics_profile(profile))
     ref, fast = Dynamics(robot), CompiledDynamics(robot)
     rng = np.random.default_rng(4)
     for _ in range(20):
@@ -89,20 +92,31 @@ def test_cylinder_step_force_acceleration(cylinder, axis):
     assert np.allclose(np.delete(acc, axis), 0.0, atol=1e-9)
 
 
+@pytest.mark.parametrize("profile", ["physical", "thesis_eq260"])
 @pytest.mark.parametrize("axis", [0, 1, 2])
-def test_cylinder_steady_velocity_is_the_damping_balance(cylinder, axis):
-    """Hold the wrench that balances eq. 2.60 + eq. 2.58-2.59 at a chosen velocity v* (for sway
-    and heave it includes the l/2 coupling moment, made by the thruster pair): the simulated
-    velocity settles at v* to 1e-3 m/s."""
-    robot, h, _ = cylinder
+def test_cylinder_steady_velocity_is_the_damping_balance(axis, profile):
+    """Hold the wrench that balances the profile's damping at a chosen velocity v*, written
+    from the closed forms (physical: axial X_uu u|u|, cross-flow 1/2 rho C_D D l v|v| plus the
+    low-speed linear term; thesis: eq. 2.60 at the centre plus strips with C_D 0.3): the
+    simulated velocity settles at v* to 1e-3 m/s."""
+    robot = build_model(cylinder_spec().with_hydrodynamics_profile(profile))
+    h = LinkHydro.from_spec(robot.spec)
     v_star = 0.4
     nu = np.zeros(6)
     nu[axis] = v_star
-    l = robot.spec.geometry.link_lengths_m[0]
-    r, cd, rho = robot.spec.geometry.radius_m, robot.spec.hydrodynamics.crossflow_drag_cd, 1025.0
+    l = robot.spec.geometry.link_lengths_m[0]  # a single link: l_h = l (no joint modules)
+    r, rho = robot.spec.geometry.radius_m, 1025.0
+    hy = robot.spec.hydrodynamics
     wrench = h.D_L[0] @ nu
-    if axis > 0:
-        wrench[axis] += rho * cd * r * l * v_star * abs(v_star)  # eq. 2.58, uniform along the link
+    if profile == "physical":
+        p = hy.physical
+        if axis == 0:  # skin friction, one end cap (the cylinder is both end links), a thruster module
+            area = p.skin_friction_cf * 2 * np.pi * r * l + p.end_cap_cd * np.pi * r**2 + p.appendage_area_m2
+            wrench[0] += 0.5 * rho * area * v_star**2
+        else:
+            wrench[axis] += 0.5 * rho * p.crossflow_cd * 2 * r * l * v_star**2
+    elif axis > 0:
+        wrench[axis] += rho * hy.thesis_eq260.crossflow_drag_cd * r * l * v_star * abs(v_star)  # eq. 2.58
     a = 0.3
     thrust = np.zeros(5)
     if axis == 0:
@@ -115,7 +129,9 @@ def test_cylinder_steady_velocity_is_the_damping_balance(cylinder, axis):
         thrust[4] = wrench[2] / 2 + wrench[4] / (2 * a)
     plant = Plant.create(robot)
     s = plant.initial_state(robot.configuration())
-    for _ in range(int(10.0 / plant.dt)):
+    # purely quadratic axial drag settles as tanh(t X_uu v* / m'): about 5 time constants in 40 s
+    settle_s = 40.0 if (profile, axis) == ("physical", 0) else 10.0
+    for _ in range(int(settle_s / plant.dt)):
         s = plant.step(s, thrust)
     assert abs(s.nu[axis] - v_star) < 1e-3
     assert np.abs(np.delete(s.nu, axis)).max() < 1e-3

@@ -36,6 +36,12 @@ def test_saturation_and_failure(robot):
     T = plant.thrust(s)
     assert T[7] == 0.0 and s.Omega[7] == 0.0
     np.testing.assert_allclose(np.delete(T, 7), np.delete(robot.spec.max_thrust_n, 7), rtol=1e-6)
+    # reverse thrust saturates at the (smaller) reverse rating
+    for _ in range(400):
+        s = plant.step(s, -cmd)
+    T = plant.thrust(s)
+    np.testing.assert_allclose(np.delete(T, 7), np.delete(robot.spec.min_thrust_n, 7), rtol=1e-6)
+    assert np.all(robot.spec.min_thrust_n == -40.0) and np.all(robot.spec.max_thrust_n == 50.0)
 
 
 def test_yoerger_model_settles_on_the_commanded_thrust():
@@ -43,7 +49,7 @@ def test_yoerger_model_settles_on_the_commanded_thrust():
     d["thruster_dynamics"].update(model="yoerger", yoerger_alpha=0.5, yoerger_beta=2.0, yoerger_ct=0.5)
     robot = build_model(parse_robot(d, "yoerger (test)"))
     tb = ThrusterBank.from_spec(robot.spec)
-    cmd = np.linspace(-60, 60, robot.spec.n_thrusters)
+    cmd = np.linspace(-38, 48, robot.spec.n_thrusters)  # within the 40 N reverse, 50 N forward limits
     # Omega_dot = beta u - alpha Omega |Omega| is zero at the steady shaft speed
     np.testing.assert_allclose(tb.shaft_acceleration(tb.shaft_speed_for(cmd), cmd), 0.0, atol=1e-9)
     plant = Plant.create(robot)

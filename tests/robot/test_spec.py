@@ -243,7 +243,7 @@ def test_misspelt_key_reports_the_missing_one():
     _expect_field(d, "geometry.radius_m")
 
 
-@pytest.mark.parametrize("version", [0, 2, "1"])
+@pytest.mark.parametrize("version", [0, 1, 3, "2"])
 def test_wrong_format_version(version):
     d = _bundled_dict()
     d["format_version"] = version

@@ -10,11 +10,13 @@ Two allocators:
   result may exceed the limits (``clip`` it to see what a naive implementation produces).
 - ``allocate_bounded``: weighted least squares with box constraints (optionally
   direction-preserving, see its docstring),
-      min_u |W (B u - tau)|^2 + eps |u|^2   s.t.  |u_j| <= u_max,j,  u_j = 0 if j failed,
+      min_u |W (B u - tau)|^2 + eps |u|^2   s.t.  u_min,j <= u_j <= u_max,j,  u_j = 0 if j failed,
   solved exactly by a primal active-set method (finite termination; a few microseconds for
   12 thrusters). When tau is feasible it reproduces B u = tau (to the regularisation eps) with
   the minimum-norm thrusts; when thrusters saturate it finds the best achievable wrench
   instead of clipping, so its wrench error is never larger than the clipped pseudo-inverse's.
+  The limits may be asymmetric (a propeller gives less thrust in reverse): u_min defaults to
+  -u_max.
 """
 
 from __future__ import annotations
@@ -133,7 +135,7 @@ def box_qp(H, g, lo, hi, fixed, max_iter):
 
 
 @njit(cache=True)
-def _allocate_wls(B, tau, u_max, fixed, w2, eps, direction_weight, max_scale):
+def _allocate_wls(B, tau, u_min, u_max, fixed, w2, eps, direction_weight, max_scale):
     """Normal equations of the weighted, regularised least squares, then box_qp.
 
     direction_weight > 0 adds a scale variable alpha in [0, 1] and minimises
@@ -168,7 +170,7 @@ def _allocate_wls(B, tau, u_max, fixed, w2, eps, direction_weight, max_scale):
     hi = np.empty(n)
     fx = np.zeros(n, np.bool_)
     for i in range(r):
-        lo[i] = -u_max[i]
+        lo[i] = u_min[i]
         hi[i] = u_max[i]
         fx[i] = fixed[i]
     if direction_weight > 0.0:
@@ -196,7 +198,8 @@ class AllocationResult:
     thrust: np.ndarray  # (r,) N
     wrench: np.ndarray  # (6,) B u, the wrench actually commanded
     tau: np.ndarray  # (6,) the requested wrench
-    u_max: np.ndarray  # (r,) N, the limits used
+    u_max: np.ndarray  # (r,) N, the upper limits used
+    u_min: np.ndarray  # (r,) N, the lower limits used (negative)
     scale: float  # direction-preserving mode: fraction of tau delivered along it (1 if feasible)
 
     @property
@@ -207,7 +210,8 @@ class AllocationResult:
     @property
     def saturated(self) -> np.ndarray:
         """(r,) bool: thrusters at a limit."""
-        return np.abs(self.thrust) >= self.u_max * (1 - 1e-9)
+        tol = 1e-9 * np.maximum(self.u_max, -self.u_min)
+        return (self.thrust >= self.u_max - tol) | (self.thrust <= self.u_min + tol)
 
 
 def allocate_bounded(
@@ -220,10 +224,12 @@ def allocate_bounded(
     preserve_direction: bool = False,
     direction_weight: float = 1e4,
     max_scale: float = 1.0,
+    u_min: np.ndarray | None = None,
 ) -> AllocationResult:
     """Saturation- and failure-aware allocation (see the module docstring).
 
-    B: (6, r) BODY-frame thrust configuration; tau: (6,) N, N m; u_max: (r,) N;
+    B: (6, r) BODY-frame thrust configuration; tau: (6,) N, N m; u_max: (r,) N upper
+    limits; u_min: (r,) N lower limits (negative; default -u_max);
     alive: (r,) bool; weights: (6,) per-DOF weights of the wrench error (default 1);
     eps: thrust regularisation relative to the mean squared column norm of B.
     preserve_direction: when tau is not attainable, shorten it along its own direction
@@ -237,12 +243,13 @@ def allocate_bounded(
         B = np.ascontiguousarray(B, dtype=float)
     tau = np.asarray(tau, dtype=float)
     u_max = np.asarray(u_max, dtype=float)
+    u_min = -u_max if u_min is None else np.asarray(u_min, dtype=float)
     r = B.shape[1]
     alive = _ALL_ALIVE.get(r) if alive is None else np.asarray(alive, bool)
     if alive is None:
         alive = _ALL_ALIVE.setdefault(r, np.ones(r, bool))
     w2 = _UNIT_WEIGHTS if weights is None else np.square(weights, dtype=float)
-    x = _allocate_wls(B, tau, u_max, ~alive, w2, eps, direction_weight if preserve_direction else 0.0, max_scale)
+    x = _allocate_wls(B, tau, u_min, u_max, ~alive, w2, eps, direction_weight if preserve_direction else 0.0, max_scale)
     u = x[:r].copy()
     wrench = B @ u
     scale = float("nan")
@@ -251,7 +258,7 @@ def allocate_bounded(
         w2tau = w2 * tau
         denom = float(tau @ w2tau)
         scale = float(wrench @ w2tau) / denom if denom > 0 else 1.0
-    return AllocationResult(u, wrench, tau, u_max, scale)
+    return AllocationResult(u, wrench, tau, u_max, u_min, scale)
 
 
 def attainable_scale(
@@ -262,6 +269,7 @@ def attainable_scale(
     weights: np.ndarray | None = None,
     s_max: float = 4.0,
     rel_tol: float = 1e-3,
+    u_min: np.ndarray | None = None,
 ) -> float:
     """Largest s in [0, s_max] such that s * tau is attainable within the thrust limits
     (bisection on the bounded least-squares residual, to ``rel_tol`` in s)."""
@@ -270,7 +278,7 @@ def attainable_scale(
 
     def feasible(s: float) -> bool:
         # tiny regularisation: its own residual must stay far below the tolerance
-        res = allocate_bounded(B, s * tau, u_max, alive, weights, eps=1e-10)
+        res = allocate_bounded(B, s * tau, u_max, alive, weights, eps=1e-10, u_min=u_min)
         return np.linalg.norm(res.error) <= 1e-5 * np.linalg.norm(s * tau)
 
     if feasible(s_max):

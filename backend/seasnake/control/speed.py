@@ -63,19 +63,29 @@ def joystick_to_nu_cmd(k_js: np.ndarray, joystick: np.ndarray) -> np.ndarray:
     return np.array([s[0], s[1], s[2], 0.0, 0.0, s[3]])
 
 
+def drag_exponent(tau_ff: np.ndarray, tau_ff_half: np.ndarray) -> float:
+    """n in [1, 2] of tau_ff(k nu) ~ k^n tau_ff(nu), from the feed-forward wrench at nu_cmd and
+    at nu_cmd / 2: 1 for linear damping (thesis eq. 2.60), 2 for quadratic drag (eq. 2.58)."""
+    a, b = float(np.linalg.norm(tau_ff)), float(np.linalg.norm(tau_ff_half))
+    if a <= 0.0 or b <= 0.0:
+        return 1.0
+    return float(np.clip(np.log2(a / b), 1.0, 2.0))
+
+
 def attainable_command(
-    nu_cmd: np.ndarray, tau_ff: np.ndarray, attainable_scale: float, margin: float = 0.9
+    nu_cmd: np.ndarray, tau_ff: np.ndarray, attainable_scale: float, margin: float = 0.9, exponent: float = 1.0
 ) -> tuple[np.ndarray, float]:
     """Saturate a commanded velocity to what the thrusters can hold in the current shape
     (the role of eq. 3.11's command saturation, made shape-aware).
 
-    ``attainable_scale`` is the largest multiple of the feed-forward wrench tau_ff(nu_cmd)
-    that the thrusters can produce (``control.allocation.attainable_scale``). Since the damping is close to linear in velocity, commanding
-    ``margin * scale * nu_cmd`` leaves the feedback ``1 - margin`` of the authority.
-    Returns (nu_cmd_sat (6,), factor applied)."""
+    ``attainable_scale`` s is the largest multiple of the feed-forward wrench tau_ff(nu_cmd)
+    that the thrusters can produce (``control.allocation.attainable_scale``). With damping
+    that grows as |nu|^n (``exponent``, see ``drag_exponent``: 2 for quadratic drag), the
+    velocity whose wrench is ``margin * s * tau_ff`` is (margin s)^(1/n) nu_cmd, which leaves
+    the feedback 1 - margin of the authority. Returns (nu_cmd_sat (6,), factor applied)."""
     if not np.any(nu_cmd) or attainable_scale >= 1.0 / margin:
         return nu_cmd, 1.0
-    factor = min(1.0, margin * attainable_scale)
+    factor = min(1.0, (margin * attainable_scale) ** (1.0 / exponent))
     return nu_cmd * factor, factor
 
 

@@ -688,14 +688,18 @@ def _shape_schedule(spec: MissionSpec, robot: RobotModel) -> Callable[[float], n
 
 
 def load_robot_for(spec: MissionSpec, base_dir: Path | None = None) -> RobotModel:
+    """The mission's robot (the bundled EELY500 by default) with the mission's damping
+    profile, when it names one, in place of the robot file's."""
     if spec.robot is None:
-        return build_model(eely500())
-    p = Path(spec.robot)
-    if not p.is_absolute() and base_dir is not None and (base_dir / p).is_file():
-        p = base_dir / p
-    if not p.is_file():
-        raise MissionRunError(f"robot: file {spec.robot!r} not found")
-    return build_model(load_robot(p))
+        robot_spec = eely500()
+    else:
+        p = Path(spec.robot)
+        if not p.is_absolute() and base_dir is not None and (base_dir / p).is_file():
+            p = base_dir / p
+        if not p.is_file():
+            raise MissionRunError(f"robot: file {spec.robot!r} not found")
+        robot_spec = load_robot(p)
+    return build_model(robot_spec.with_hydrodynamics_profile(spec.hydrodynamics_profile))
 
 
 def run_mission(
@@ -842,9 +846,9 @@ def _assemble(ctx: _Context, plan: MissionPlan, outputs, status, reason, wall_s)
         ):
             for j in np.flatnonzero(np.diff(np.concatenate([[False], flag])) == 1):
                 events.append(Event(float(t0 + out.t_mon[j]), kind, f"{ps.name}: {what} (clearance {out.clearance[j]:.2f} m)", ps.index))
-        u_max = ctx.plant.thrusters.max_thrust_n
-        alive = ctx.plant.thrusters.alive
-        share = (np.abs(out.thrust_cmd[idx]) >= 0.99 * u_max)[:, alive].mean(axis=1)
+        tb = ctx.plant.thrusters
+        cmd = out.thrust_cmd[idx]
+        share = ((cmd >= 0.99 * tb.max_thrust_n) | (cmd <= 0.99 * tb.min_thrust_n))[:, tb.alive].mean(axis=1)
         for a, b, peak in _episodes(t, share >= ctx.settings.saturation_share, share, ctx.settings.saturation_merge_s):
             events.append(Event(float(t0 + a), "saturation", f"{ps.name}: up to {peak:.0%} of the live thrusters at their limit for {b - a:.1f} s", ps.index))
         if out.face_seen is not None:

@@ -151,6 +151,11 @@ class MissionSpec(_Model):
     version: Literal[1] = Field(..., description="mission file format version")
     name: str = Field("mission", min_length=1, description="shown in the viewer and the store")
     robot: str | None = Field(None, description="robot TOML file; default the bundled EELY500")
+    hydrodynamics_profile: Literal["physical", "thesis_eq260"] | None = Field(
+        None,
+        description="damping profile of the robot's links; default the robot file's ('physical' for the "
+        "EELY500). 'thesis_eq260' reproduces the thesis's dimensionally inconsistent eq. 2.60 only",
+    )
     terrain: str | None = Field(None, description="terrain mesh file (STL/PLY/OBJ/GLB) or stored terrain id")
     terrain_up: Literal["z_up", "ned", "y_up"] = Field("ned", description="axis convention of the terrain file")
     geodetic_origin: GeodeticOrigin | None = None

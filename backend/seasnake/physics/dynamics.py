@@ -3,6 +3,9 @@
     M(q) zeta_dot + C_RB(q, zeta) zeta + sum_i J_i^T [M_A,i nu_r,i_dot + nu_r,i x* M_A,i nu_r,i]
         + sum_i J_i^T [D_L,i nu_r,i + d_NL,i(nu_r,i)] + g(eta, q) = B(q) T + [0; tau_joint]
 
+with d_NL,i the quadratic cross-flow strips (eq. 2.58-2.59) and, in the ``physical`` damping
+profile, the axial drag X_uu |u| u at the link centre (SPEC.md).
+
 with M(q) = M_RB(q) + sum_i J_i^T M_A,i J_i (eq. 2.40; M_RB from Pinocchio's CRBA) and
 zeta = [nu; q_dot] (14,). J_i (6, 14) is the LOCAL Jacobian of link i's centre frame.
 
@@ -25,7 +28,7 @@ import pinocchio as pin
 
 from scipy.linalg import block_diag
 
-from seasnake.physics.hydro import LinkHydro, cross3, cross_force, crossflow_drag, restoring_matrix
+from seasnake.physics.hydro import LinkHydro, axial_drag, cross3, cross_force, crossflow_drag, restoring_matrix
 from seasnake.robot.model import RobotModel
 
 
@@ -53,6 +56,7 @@ class Dynamics:
         self._G = block_diag(*[restoring_matrix(w, b, h.r_g, h.r_b) for w, b in zip(h.W, h.B)])  # (6N, 3N)
         self._W_thr = self._unit_thrust_wrenches().transpose(0, 1, 2).reshape(6 * n, -1)  # (6N, r)
         self._drag_on = bool(np.any(h.drag_coeff))
+        self._axial_on = bool(np.any(h.axial_coeff))
         self._zeros_v = np.zeros(self.nv)
 
     def _unit_thrust_wrenches(self) -> np.ndarray:
@@ -112,6 +116,8 @@ class Dynamics:
         if self._drag_on:
             h = self.hydro
             f += crossflow_drag(nu_r.reshape(n, 6), h.strip_x, h.strip_w, h.drag_coeff).ravel()
+        if self._axial_on:
+            f += axial_drag(nu_r.reshape(n, 6), self.hydro.axial_coeff).ravel()
         if thrust is not None:
             f += self._W_thr @ thrust
         return f

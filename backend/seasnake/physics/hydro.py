@@ -25,12 +25,16 @@ def added_mass_matrix(rho: float, radius: float, length: float, mass: float, sur
     return np.diag([surge_ratio * mass, cross, cross, 0.0, rot, rot])
 
 
-def linear_damping_matrix(
+def thesis_eq260_end_frame(
     rho: float, radius: float, length: float, cd: float, vref: float, beta: float, gamma: float
 ) -> np.ndarray:
-    """(6, 6): D_L = rho pi l C_d v_ref [...] of thesis eq. 2.60 (Schmidt-Didlaukies),
-    with the off-diagonal l/2 sway-yaw and heave-pitch couplings. Symmetric positive definite
-    (the 2x2 blocks have determinant l^2 / 12 > 0). Damping force: -D_L nu_r."""
+    """(6, 6): D_L = rho pi l C_d v_ref [...] of thesis eq. 2.60 (Schmidt-Didlaukies) as
+    printed, in the frame at the link's rear END (the cylinder spans x in [0, l]): hence the
+    l/2 sway-yaw and heave-pitch couplings and the l^2/3 terms. Symmetric positive definite.
+
+    Dimensionally one length short (kg/(m s) where N s/m is due): its source simulator uses
+    rho r l, so these values are pi/r too large. Kept only to reproduce the thesis
+    (profile ``thesis_eq260``); apply it through ``move_to_centre``."""
     l = length
     D = np.zeros((6, 6))
     D[0, 0] = beta
@@ -40,6 +44,56 @@ def linear_damping_matrix(
     D[1, 5] = D[5, 1] = l / 2.0
     D[2, 4] = D[4, 2] = -l / 2.0
     return rho * np.pi * l * cd * vref * D
+
+
+def twist_transform(p: np.ndarray) -> np.ndarray:
+    """(6, 6) Ad: the twist [v; w] of a frame at the origin, seen at the parallel frame at
+    point p (3,) m: [v + w x p; w]. Wrenches move back with Ad^T (power is preserved)."""
+    Ad = np.eye(6)
+    Ad[:3, 3:] = -skew(p)
+    return Ad
+
+
+def move_to_centre(D_end: np.ndarray, length: float) -> np.ndarray:
+    """(6, 6): a damping matrix defined at the rear end of a link (x = -l/2 in the centre
+    frame) expressed at the centre, Ad^T D_end Ad. For eq. 2.60 the couplings vanish and
+    l^2/3 becomes l^2/12 (the parallel-axis shift)."""
+    Ad = twist_transform(np.array([-0.5 * length, 0.0, 0.0]))
+    return Ad.T @ D_end @ Ad
+
+
+def physical_linear_damping(
+    rho: float, radius: float, length_h: float, cd: float, v_lin: float, K_p: float
+) -> np.ndarray:
+    """(6, 6) N s/m, N m s: the centred linear damping of profile ``physical``: no surge
+    term (axial drag is quadratic), roll K_p, and a low-speed term Y_v = Z_w = 1/2 rho C_D D
+    l_h v_lin, M_q = N_r = Y_v l_h^2 / 12 (uniform strips about the centre: no couplings)."""
+    Y_v = 0.5 * rho * cd * 2.0 * radius * length_h * v_lin
+    return np.diag([0.0, Y_v, Y_v, K_p, Y_v * length_h**2 / 12.0, Y_v * length_h**2 / 12.0])
+
+
+def axial_drag_coefficient(
+    rho: float, radius: float, length_h: float, cf: float, end_cd: float, appendage_area: float
+) -> float:
+    """X_uu (kg/m) of X = -X_uu |u| u: rho/2 (C_f 2 pi r l_h + C_end pi r^2 + A_app)
+    (skin friction on the wetted surface, an end cap's pressure drag, a thruster module)."""
+    return 0.5 * rho * (cf * 2.0 * np.pi * radius * length_h + end_cd * np.pi * radius**2 + appendage_area)
+
+
+def roll_damping(W: float, BG: float, I_x: float, zeta: float) -> float:
+    """K_p (N m s): 2 zeta sqrt(W BG I_x), damping ratio zeta of the roll pendulum with
+    restoring stiffness W BG and inertia I_x."""
+    return 2.0 * zeta * float(np.sqrt(W * BG * I_x))
+
+
+def hydrodynamic_lengths(link_lengths: np.ndarray, joint_module_length: float) -> np.ndarray:
+    """(N,) m: l_h = link + half of each neighbouring joint module (the modules are hull)."""
+    l = np.asarray(link_lengths, float)
+    neighbours = np.full(len(l), 2.0)
+    neighbours[[0, -1]] = 1.0
+    if len(l) == 1:
+        neighbours[:] = 0.0
+    return l + 0.5 * joint_module_length * neighbours
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -61,6 +115,15 @@ def cross_force(nu: np.ndarray, mu: np.ndarray) -> np.ndarray:
     v, w = nu[..., :3], nu[..., 3:]
     mv, mw = mu[..., :3], mu[..., 3:]
     return np.concatenate([cross3(w, mv), cross3(w, mw) + cross3(v, mv)], axis=-1)
+
+
+def axial_drag(nu_r: np.ndarray, coeff: np.ndarray) -> np.ndarray:
+    """(N, 6) N: axial drag -X_uu |u| u along each link's x at its centre; nu_r (N, 6)
+    relative velocities, coeff (N,) X_uu kg/m. No moment about the centre."""
+    out = np.zeros((nu_r.shape[0], 6))
+    u = nu_r[:, 0]
+    out[:, 0] = -coeff * np.abs(u) * u
+    return out
 
 
 def crossflow_drag(nu_r: np.ndarray, strip_x: np.ndarray, strip_w: np.ndarray, coeff: np.ndarray) -> np.ndarray:
@@ -107,49 +170,94 @@ def gauss_legendre_strips(lengths: np.ndarray, k: int) -> tuple[np.ndarray, np.n
 
 @dataclass(frozen=True)
 class LinkHydro:
-    """Hydrodynamic and hydrostatic constants of all links, stacked (N links, K strips)."""
+    """Hydrodynamic and hydrostatic constants of all links, stacked (N links, K strips),
+    for the damping profile the spec selects (SPEC.md, hydrodynamics per link)."""
 
     M_A: np.ndarray  # (N, 6, 6) added mass, link frame
-    D_L: np.ndarray  # (N, 6, 6) linear damping, link frame
-    strip_x: np.ndarray  # (N, K) m
+    D_L: np.ndarray  # (N, 6, 6) linear damping, link frame (centre)
+    strip_x: np.ndarray  # (N, K) m, cross-flow strip nodes along link x (centred)
     strip_w: np.ndarray  # (N, K) m
-    drag_coeff: np.ndarray  # (N,) rho C_D r
+    drag_coeff: np.ndarray  # (N,) rho C_D r, cross-flow strips
+    axial_coeff: np.ndarray  # (N,) kg/m, X_uu of the axial drag -X_uu |u| u at the centre
     W: np.ndarray  # (N,) N, weight
     B: np.ndarray  # (N,) N, buoyancy
     r_g: np.ndarray  # (3,) m
     r_b: np.ndarray  # (3,) m
+    profile: str = "physical"
 
     @staticmethod
-    def from_spec(spec: RobotSpec) -> "LinkHydro":
+    def from_spec(spec: RobotSpec, profile: str | None = None) -> "LinkHydro":
+        """The spec's links under ``profile`` (default: the one the robot file selects)."""
         g, h, env = spec.geometry, spec.hydrodynamics, spec.environment
+        profile = h.profile if profile is None else h.with_profile(profile).profile
         rho, r = env.water_density_kg_m3, g.radius_m
         lengths = np.asarray(g.link_lengths_m)
+        n = len(lengths)
         masses = spec.link_masses_kg
-        M_A = np.stack([added_mass_matrix(rho, r, l, m, h.surge_added_mass_ratio) for l, m in zip(lengths, masses)])
-        D_L = np.stack(
-            [
-                linear_damping_matrix(
-                    rho, r, l, h.linear_drag_cd, h.linear_drag_vref_m_s, h.linear_drag_beta, h.linear_drag_gamma
-                )
-                for l in lengths
-            ]
-        )
-        sx, sw = gauss_legendre_strips(lengths, h.strip_points_per_link)
         W = masses * env.gravity_m_s2
+        r_g = np.asarray(spec.mass.cg_offset_m, float)
+        r_b = np.asarray(spec.mass.cb_offset_m, float)
+        M_A = np.stack([added_mass_matrix(rho, r, l, m, h.surge_added_mass_ratio) for l, m in zip(lengths, masses)])
+        if profile == "physical":
+            p = h.physical
+            l_h = hydrodynamic_lengths(lengths, g.joint_module_length_m)
+            BG = float(np.linalg.norm(r_b - r_g))
+            I_x = 0.5 * masses * r**2
+            D_L = np.stack(
+                [
+                    physical_linear_damping(rho, r, lh, p.crossflow_cd, p.linear_speed_m_s, roll_damping(w, BG, ix, p.roll_damping_ratio))
+                    for lh, w, ix in zip(l_h, W, I_x)
+                ]
+            )
+            has_thrusters = np.zeros(n, bool)
+            for t in spec.thrusters:
+                has_thrusters[t.link - 1] = True
+            ends = np.zeros(n, bool)
+            ends[[0, -1]] = True
+            axial = np.array(
+                [
+                    axial_drag_coefficient(rho, r, lh, p.skin_friction_cf, p.end_cap_cd * e, p.appendage_area_m2 * a)
+                    for lh, e, a in zip(l_h, ends, has_thrusters)
+                ]
+            )
+            strip_len, cd = l_h, p.crossflow_cd
+        else:
+            t = h.thesis_eq260
+            D_L = np.stack(
+                [
+                    move_to_centre(
+                        thesis_eq260_end_frame(
+                            rho, r, l, t.linear_drag_cd, t.linear_drag_vref_m_s, t.linear_drag_beta, t.linear_drag_gamma
+                        ),
+                        l,
+                    )
+                    for l in lengths
+                ]
+            )
+            axial = np.zeros(n)
+            strip_len, cd = lengths, t.crossflow_drag_cd
+        sx, sw = gauss_legendre_strips(strip_len, h.strip_points_per_link)
         return LinkHydro(
             M_A=M_A,
             D_L=D_L,
             strip_x=sx,
             strip_w=sw,
-            drag_coeff=np.full(len(lengths), rho * h.crossflow_drag_cd * r),
+            drag_coeff=np.full(n, rho * cd * r),
+            axial_coeff=axial,
             W=W,
             B=W * spec.mass.buoyancy_ratio,
-            r_g=np.asarray(spec.mass.cg_offset_m, float),
-            r_b=np.asarray(spec.mass.cb_offset_m, float),
+            r_g=r_g,
+            r_b=r_b,
+            profile=profile,
         )
 
     def without_damping(self) -> "LinkHydro":
         """The same links in an ideal fluid (no viscous damping): for energy checks."""
         from dataclasses import replace
 
-        return replace(self, D_L=np.zeros_like(self.D_L), drag_coeff=np.zeros_like(self.drag_coeff))
+        return replace(
+            self,
+            D_L=np.zeros_like(self.D_L),
+            drag_coeff=np.zeros_like(self.drag_coeff),
+            axial_coeff=np.zeros_like(self.axial_coeff),
+        )

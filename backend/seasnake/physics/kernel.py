@@ -44,6 +44,8 @@ class ChainArrays:
     strip_w: np.ndarray  # (N, K) strip weights, m
     link_axis: np.ndarray  # (N, 3) link axis in the joint frame
     drag_coeff: np.ndarray  # (N,) rho C_D r
+    link_centre: np.ndarray  # (N, 3) link centre in the joint frame, m
+    axial_coeff: np.ndarray  # (N,) X_uu of the axial drag at the centre, kg/m
     armature: np.ndarray  # (nv,) kg m^2 added to the diagonal of M (joint motors)
 
     @staticmethod
@@ -81,13 +83,16 @@ class ChainArrays:
             parent=parent, E=E, r=r, axis=axis, link_body=link_body, I_RB=I_RB, M_A=M_A, D_L=D_L, G=G,
             W_thr=W_thr, strip_p=strip_p, strip_w=np.ascontiguousarray(h.strip_w), link_axis=link_axis,
             drag_coeff=np.ascontiguousarray(h.drag_coeff, dtype=np.float64),
+            link_centre=np.stack([np.asarray(X.translation, float) for X in robot.X_JL]),
+            axial_coeff=np.ascontiguousarray(h.axial_coeff, dtype=np.float64),
             armature=np.asarray(model.armature, dtype=np.float64).copy(),
         )
 
     def as_tuple(self) -> tuple:
         return (
             self.parent, self.E, self.r, self.axis, self.link_body, self.I_RB, self.M_A, self.D_L, self.G,
-            self.W_thr, self.strip_p, self.strip_w, self.link_axis, self.drag_coeff, self.armature,
+            self.W_thr, self.strip_p, self.strip_w, self.link_axis, self.drag_coeff, self.link_centre,
+            self.axial_coeff, self.armature,
         )
 
 
@@ -232,6 +237,25 @@ def _strip_drag_into(nu_r, strip_p, strip_w, e, coeff, f):
 
 
 @njit(cache=True)
+def _axial_drag_into(nu_r, c, e, coeff, f):
+    """f += axial drag -X_uu |u| u e of one link (SPEC.md, profile physical), u the relative
+    velocity of the link centre c along the link axis e, all in the joint frame."""
+    w0, w1, w2 = nu_r[3], nu_r[4], nu_r[5]
+    a0 = nu_r[0] + w1 * c[2] - w2 * c[1]
+    a1 = nu_r[1] + w2 * c[0] - w0 * c[2]
+    a2 = nu_r[2] + w0 * c[1] - w1 * c[0]
+    u = a0 * e[0] + a1 * e[1] + a2 * e[2]
+    g = -coeff * abs(u) * u
+    f0, f1, f2 = g * e[0], g * e[1], g * e[2]
+    f[0] += f0
+    f[1] += f1
+    f[2] += f2
+    f[3] += c[1] * f2 - c[2] * f1
+    f[4] += c[2] * f0 - c[0] * f2
+    f[5] += c[0] * f1 - c[1] * f0
+
+
+@njit(cache=True)
 def _matvec6(A, x, out, sign):
     for i in range(6):
         s = 0.0
@@ -256,7 +280,7 @@ def _subtract_inertial_force(I, acc, nu, f, mu, tmp):
 @njit(cache=True)
 def eom_terms(
     q, zeta, thrust, tau_joint, v_c_n,
-    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
     restoring=True,
 ):
     """M(q) (nv,nv) and the right-hand side (nv,) of M zeta_dot = rhs (thesis eq. 2.76),
@@ -305,6 +329,8 @@ def eom_terms(
         _matvec6(D_L[i], nu_r, f, -1.0)
         if drag_coeff[i] != 0.0:
             _strip_drag_into(nu_r, strip_p[i], strip_w[i], link_axis[i], drag_coeff[i], f)
+        if axial_coeff[i] != 0.0:
+            _axial_drag_into(nu_r, link_centre[i], link_axis[i], axial_coeff[i], f)
         Gi = G[i]
         Wi = W_thr[i]
         for k in range(6):
@@ -373,12 +399,12 @@ def cholesky_solve(M, rhs):
 @njit(cache=True)
 def acceleration(
     q, zeta, thrust, tau_joint, v_c_n,
-    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
 ):
     """(nv,) zeta_dot of eq. 2.76 (Cholesky solve of M zeta_dot = rhs; M is SPD)."""
     M, rhs, _, _ = eom_terms(
         q, zeta, thrust, tau_joint, v_c_n,
-        parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+        parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
     )
     return cholesky_solve(M, rhs)
 
@@ -473,17 +499,17 @@ def _thrust(Omega, alive, ct, out):
 @njit(cache=True)
 def rk4_step(
     q0, zeta0, Omega0, thrust_req, tau_joint, v_c_n, h,
-    alive, u_max, model_id, tau_thr, alpha, beta, ct,
-    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+    alive, u_max, u_min, model_id, tau_thr, alpha, beta, ct,
+    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
 ):
     """One RKMK4 step of h seconds with the thrust request and joint torques held (ZOH).
-    The request is saturated at +-u_max and zeroed for dead thrusters here.
+    The request is saturated to [u_min, u_max] and zeroed for dead thrusters here.
     Returns (q1 (nq,), zeta1 (nv,), Omega1 (r,))."""
     nv = zeta0.shape[0]
     nr = Omega0.shape[0]
     thrust_cmd = np.empty(nr)
     for k in range(nr):
-        thrust_cmd[k] = min(max(thrust_req[k], -u_max[k]), u_max[k]) if alive[k] else 0.0
+        thrust_cmd[k] = min(max(thrust_req[k], u_min[k]), u_max[k]) if alive[k] else 0.0
     kD = np.zeros((4, nv))
     kz = np.zeros((4, nv))
     kO = np.zeros((4, nr))
@@ -505,7 +531,7 @@ def rk4_step(
         _thrust(Om, alive, ct, T)
         kz[st] = acceleration(
             q, z, T, tau_joint, v_c_n,
-            parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+            parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
         )
         _chart_rate(q, delta, z, kD[st])
         _shaft_rate(Om, thrust_cmd, alive, model_id, tau_thr, alpha, beta, ct, kO[st])
@@ -523,7 +549,7 @@ def rk4_step(
 @njit(cache=True)
 def control_terms(
     q, nu_cmd,
-    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+    parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
 ):
     """What a model-based controller needs at configuration q, joints locked:
     M6 (6,6) inertia about the BODY frame (rigid + added mass: base block of M(q)),
@@ -539,7 +565,7 @@ def control_terms(
     zero_c = np.zeros(3)
     M, rhs1, J, _ = eom_terms(
         q, z, zero_t, zero_j, zero_c,
-        parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, armature,
+        parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip_p, strip_w, link_axis, drag_coeff, link_centre, axial_coeff, armature,
         False,
     )
     B6 = np.zeros((6, nr))

@@ -89,7 +89,7 @@ class Plant:
         tb = self.thrusters
         model_id = 1 if tb.model == "yoerger" else 0
         object.__setattr__(
-            self, "_thr_args", (tb.alive, tb.max_thrust_n, model_id, tb.time_constant_s, tb.alpha, tb.beta, tb.ct)
+            self, "_thr_args", (tb.alive, tb.max_thrust_n, tb.min_thrust_n, model_id, tb.time_constant_s, tb.alpha, tb.beta, tb.ct)
         )
 
     @staticmethod

@@ -21,7 +21,8 @@ from seasnake.robot.spec import RobotSpec
 @dataclass(frozen=True)
 class ThrusterBank:
     model: str
-    max_thrust_n: np.ndarray  # (r,) N
+    max_thrust_n: np.ndarray  # (r,) N, forward limits
+    min_thrust_n: np.ndarray  # (r,) N, negative: reverse limits
     alive: np.ndarray  # (r,) bool
     time_constant_s: float
     alpha: float
@@ -39,6 +40,7 @@ class ThrusterBank:
         return ThrusterBank(
             model=td.model,
             max_thrust_n=spec.max_thrust_n,
+            min_thrust_n=spec.min_thrust_n,
             alive=alive,
             time_constant_s=td.time_constant_s,
             alpha=td.yoerger_alpha,
@@ -51,8 +53,8 @@ class ThrusterBank:
         return self.max_thrust_n.size
 
     def saturate(self, thrust_cmd: np.ndarray) -> np.ndarray:
-        """(r,) N: the command clipped to +-max thrust, zero for failed thrusters."""
-        return np.where(self.alive, np.clip(thrust_cmd, -self.max_thrust_n, self.max_thrust_n), 0.0)
+        """(r,) N: the command clipped to [min, max] thrust, zero for failed thrusters."""
+        return np.where(self.alive, np.clip(thrust_cmd, self.min_thrust_n, self.max_thrust_n), 0.0)
 
     def thrust(self, Omega: np.ndarray) -> np.ndarray:
         """(r,) N: T = C_t Omega |Omega| (eq. 3.25); zero for failed thrusters."""

@@ -17,7 +17,7 @@ import numpy as np
 
 from seasnake.errors import RobotFileError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: damping profiles, asymmetric thrust limits, [power]
 
 
 @dataclass(frozen=True)
@@ -52,15 +52,59 @@ class Environment:
     gravity_m_s2: float
 
 
+HYDRO_PROFILES = ("physical", "thesis_eq260")
+"""The named damping profiles a robot file may carry (SPEC.md, hydrodynamics per link)."""
+
+
 @dataclass(frozen=True)
-class Hydrodynamics:
-    surge_added_mass_ratio: float
+class PhysicalDamping:
+    """Profile ``physical``: quadratic drag of a slender cylinder over its hydrodynamic length
+    (link plus half of each neighbouring joint module), with a small centred linear term."""
+
+    crossflow_cd: float  # C_D of the cross-flow strips (eq. 2.58-2.59)
+    skin_friction_cf: float  # C_f of the wetted surface (axial drag)
+    end_cap_cd: float  # pressure drag coefficient of the two end links' caps, on pi r^2
+    appendage_area_m2: float  # drag area C_D A of each thruster module (links with thrusters)
+    roll_damping_ratio: float  # zeta of K_p = 2 zeta sqrt(W BG I_x)
+    linear_speed_m_s: float  # Y_v = 1/2 rho C_D D l_h * this speed (low-speed linear term)
+
+
+@dataclass(frozen=True)
+class ThesisDamping:
+    """Profile ``thesis_eq260``: thesis eq. 2.60 as printed (link-end frame) plus strip drag."""
+
     linear_drag_cd: float
     linear_drag_vref_m_s: float
     linear_drag_beta: float
     linear_drag_gamma: float
     crossflow_drag_cd: float
+
+
+@dataclass(frozen=True)
+class Hydrodynamics:
+    profile: str  # one of HYDRO_PROFILES: the damping model in use
+    surge_added_mass_ratio: float
     strip_points_per_link: int
+    physical: PhysicalDamping
+    thesis_eq260: ThesisDamping
+
+    def with_profile(self, profile: str) -> "Hydrodynamics":
+        """The same coefficients with another damping profile selected."""
+        from dataclasses import replace
+
+        if profile not in HYDRO_PROFILES:
+            raise ValueError(f"hydrodynamics profile must be one of {list(HYDRO_PROFILES)}, got {profile!r}")
+        return replace(self, profile=profile)
+
+
+@dataclass(frozen=True)
+class Power:
+    """Planning power model: electrical power = sum_j P_disk,j / efficiency + hotel load."""
+
+    propeller_diameter_m: float  # for the actuator-disk power P = |T|^1.5 / sqrt(2 rho A)
+    thruster_efficiency: float  # ideal disk power / electrical power (motor, prop, losses)
+    hotel_load_w: float  # electronics, camera, lights
+    battery_wh: float | None  # usable battery energy, Wh; None when unknown
 
 
 @dataclass(frozen=True)
@@ -78,7 +122,8 @@ class Thruster:
     link: int  # 1-based link index, as in the thesis
     position_m: tuple[float, float, float]  # in the link frame
     axis: tuple[float, float, float]  # unit thrust direction in the link frame
-    max_thrust_n: float  # symmetric saturation (thrusters are bidirectional)
+    max_thrust_n: float  # largest forward thrust (along +axis), N
+    max_reverse_thrust_n: float  # largest reverse thrust (along -axis), N, given positive
 
 
 @dataclass(frozen=True)
@@ -114,6 +159,7 @@ class RobotSpec:
     thruster_dynamics: ThrusterDynamics
     thrusters: tuple[Thruster, ...]
     control: ControlGains
+    power: Power
     source: str = field(default="<memory>", compare=False)
 
     @property
@@ -137,7 +183,19 @@ class RobotSpec:
 
     @property
     def max_thrust_n(self) -> np.ndarray:
+        """(r,) N: forward limits, the upper bounds of the allocation."""
         return np.array([t.max_thrust_n for t in self.thrusters])
+
+    @property
+    def min_thrust_n(self) -> np.ndarray:
+        """(r,) N, negative: reverse limits, the lower bounds of the allocation."""
+        return -np.array([t.max_reverse_thrust_n for t in self.thrusters])
+
+    def with_hydrodynamics_profile(self, profile: str | None) -> "RobotSpec":
+        """This robot with another damping profile selected (None keeps the file's)."""
+        if profile is None or profile == self.hydrodynamics.profile:
+            return self
+        return self.with_changes(hydrodynamics=self.hydrodynamics.with_profile(profile))
 
     def with_changes(self, **sections: Any) -> "RobotSpec":
         """A copy with whole sections replaced, e.g. ``spec.with_changes(control=gains)``."""
@@ -275,18 +333,57 @@ def _environment(r: _Reader) -> Environment:
     return e
 
 
-def _hydro(r: _Reader) -> Hydrodynamics:
-    h = Hydrodynamics(
-        surge_added_mass_ratio=r.number("surge_added_mass_ratio", _nonneg),
+def _physical(r: _Reader) -> PhysicalDamping:
+    p = PhysicalDamping(
+        crossflow_cd=r.number("crossflow_cd", _nonneg),
+        skin_friction_cf=r.number("skin_friction_cf", _nonneg),
+        end_cap_cd=r.number("end_cap_cd", _nonneg),
+        appendage_area_m2=r.number("appendage_area_m2", _nonneg),
+        roll_damping_ratio=r.number("roll_damping_ratio", _nonneg),
+        linear_speed_m_s=r.number("linear_speed_m_s", _nonneg),
+    )
+    r.done()
+    return p
+
+
+def _thesis(r: _Reader) -> ThesisDamping:
+    t = ThesisDamping(
         linear_drag_cd=r.number("linear_drag_cd", _nonneg),
         linear_drag_vref_m_s=r.number("linear_drag_vref_m_s", _nonneg),
         linear_drag_beta=r.number("linear_drag_beta", _nonneg),
         linear_drag_gamma=r.number("linear_drag_gamma", _nonneg),
         crossflow_drag_cd=r.number("crossflow_drag_cd", _nonneg),
+    )
+    r.done()
+    return t
+
+
+def _hydro(r: _Reader) -> Hydrodynamics:
+    h = Hydrodynamics(
+        profile=r.string("profile", HYDRO_PROFILES),
+        surge_added_mass_ratio=r.number("surge_added_mass_ratio", _nonneg),
         strip_points_per_link=r.integer("strip_points_per_link", 1, 64),
+        physical=_physical(r.sub("physical")),
+        thesis_eq260=_thesis(r.sub("thesis_eq260")),
     )
     r.done()
     return h
+
+
+def _power(r: _Reader) -> Power:
+    battery = None
+    if "battery_wh" in r.table:
+        battery = r.number("battery_wh", _positive)
+    else:
+        r.used.add("battery_wh")
+    p = Power(
+        propeller_diameter_m=r.number("propeller_diameter_m", _positive),
+        thruster_efficiency=r.number("thruster_efficiency", lambda v: None if 0 < v <= 1 else "must be in (0, 1]"),
+        hotel_load_w=r.number("hotel_load_w", _nonneg),
+        battery_wh=battery,
+    )
+    r.done()
+    return p
 
 
 def _thruster_dynamics(r: _Reader) -> ThrusterDynamics:
@@ -312,6 +409,7 @@ def _thruster(r: _Reader, n_links: int) -> Thruster:
         position_m=r.vector("position_m", 3),
         axis=axis,
         max_thrust_n=r.number("max_thrust_n", _positive),
+        max_reverse_thrust_n=r.number("max_reverse_thrust_n", _positive),
     )
     r.done()
     return t
@@ -350,6 +448,7 @@ def parse_robot(data: dict, source: str = "<memory>") -> RobotSpec:
         thruster_dynamics=_thruster_dynamics(top.sub("thruster_dynamics")),
         thrusters=thrusters,
         control=_control(top.sub("control")),
+        power=_power(top.sub("power")),
         source=source,
     )
     top.done()

@@ -65,7 +65,7 @@ def run_waypoints(
     pg = PathGains.from_spec(spec.control)
     jg = JointGains.from_spec(spec.control)
     weights = np.asarray(spec.control.allocation_weights)
-    u_max, alive = plant.thrusters.max_thrust_n, plant.thrusters.alive
+    u_max, u_min, alive = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n, plant.thrusters.alive
     qd = np.asarray(settings.q_joints_d, float)
     rng = np.random.default_rng(settings.seed)
     cur = CurrentState.initial(settings.current) if settings.current is not None else None
@@ -96,7 +96,7 @@ def run_waypoints(
         nu_ff = np.array([out.U_d, 0, 0, 0, 0, 0])
         M6, tau_ff, B6 = plant.control_terms(state.q, nu_ff)
         tau, cst = path_control(pg, cst, out.U_d, out.quat_d_wxyz, quat, state.zeta[:6], plant.dt, M6, tau_ff)
-        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True)
+        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True, u_min=u_min)
         u = res.thrust
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
         rec["t"][i], rec["q"][i], rec["zeta"][i] = state.t - t0, state.q, state.zeta

@@ -127,7 +127,7 @@ def run_inspection(
     pg = PoseGains.from_spec(spec.control)
     jg = JointGains.from_spec(spec.control)
     weights = np.asarray(spec.control.allocation_weights)
-    u_max, alive = plant.thrusters.max_thrust_n, plant.thrusters.alive
+    u_max, u_min, alive = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n, plant.thrusters.alive
     qd = np.asarray(settings.q_joints_d, float)
     cam_offset = np.asarray(spec.geometry.camera_position_m, float)
     rng = np.random.default_rng(settings.seed)
@@ -252,13 +252,13 @@ def run_inspection(
         if i % monitor_every == 0 and np.any(v_ref):
             nominal = Ad_HF @ (nu_F_d / rate)
             _, ff_nom, _ = plant.control_terms(state.q, nominal)
-            rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights))
+            rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
             # and wait for the robot when it falls behind (e.g. against a current the model
             # feed-forward does not know): full speed below 0.3 m of error, 5% at 1 m
             lag = float(np.linalg.norm(e_F[:3]))
             rate = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
         tau, pst = pose_pid(pg, pst, e_F, nu_F, nu_F_d, dt, M6 @ Ad_HF, tau_ff, error_limit=settings.error_limit)
-        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True)
+        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True, u_min=u_min)
         u = res.thrust
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
         T[i], Q[i], TH[i] = t, state.q, plant.thrust(state)

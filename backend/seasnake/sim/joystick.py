@@ -14,7 +14,14 @@ import numpy as np
 
 from seasnake.control.allocation import allocate_bounded, allocate_pinv, attainable_scale
 from seasnake.control.joint import JointGains, joint_pd
-from seasnake.control.speed import SpeedGains, SpeedPIDState, attainable_command, joystick_to_nu_cmd, speed_pid
+from seasnake.control.speed import (
+    SpeedGains,
+    SpeedPIDState,
+    attainable_command,
+    drag_exponent,
+    joystick_to_nu_cmd,
+    speed_pid,
+)
 from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
 from seasnake.physics.simulator import Plant, State
 from seasnake.sim.guard import LoopGuard, guarded_step
@@ -100,7 +107,7 @@ def run_joystick(
     feedforward = sg.damping_feedforward if settings.feedforward is None else settings.feedforward
     saturate = feedforward if settings.saturate_command is None else settings.saturate_command
     weights = np.asarray(spec.control.allocation_weights)
-    u_max = plant.thrusters.max_thrust_n
+    u_max, u_min = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n
     alive = plant.thrusters.alive
     qd = np.asarray(settings.q_joints_d, float)
     if q0 is None:
@@ -141,17 +148,18 @@ def run_joystick(
         if saturate and np.any(nu_raw):
             if sat_key is None or sat_key[0] is not nu_raw or np.abs(state.q[7:] - sat_key[1]).max() > 0.02:
                 _, ff_raw, B6 = plant.control_terms(state.q, nu_raw)
-                scale = attainable_scale(B6, ff_raw, u_max, alive, weights)
-                nu_sat, _ = attainable_command(nu_raw, ff_raw, scale)
+                _, ff_half, _ = plant.control_terms(state.q, 0.5 * nu_raw)
+                scale = attainable_scale(B6, ff_raw, u_max, alive, weights, u_min=u_min)
+                nu_sat, _ = attainable_command(nu_raw, ff_raw, scale, exponent=drag_exponent(ff_raw, ff_half))
                 sat_key = (nu_raw, state.q[7:].copy())
             nu_cmd = nu_sat
         M6, tau_ff, B6 = plant.control_terms(state.q, nu_cmd)
         tau_c, ctrl = speed_pid(sg, ctrl, nu_cmd, nu, plant.dt, M6, tau_ff if feedforward else None)
         if settings.allocator == "pinv":
-            u = np.clip(allocate_pinv(B6, tau_c, alive), -u_max, u_max)
+            u = np.clip(allocate_pinv(B6, tau_c, alive), u_min, u_max)
             err = B6 @ u - tau_c
         else:
-            res = allocate_bounded(B6, tau_c, u_max, alive, weights, preserve_direction=True)
+            res = allocate_bounded(B6, tau_c, u_max, alive, weights, preserve_direction=True, u_min=u_min)
             u, err = res.thrust, res.error
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
         rec["t"][i] = t
