@@ -74,6 +74,37 @@ def shape_label(shape) -> str | tuple[float, ...]:
     return shape if isinstance(shape, str) else tuple(float(x) for x in shape)
 
 
+def parse_shape(text: str, n_joints: int = 8) -> str | tuple[float, ...]:
+    """A shape from text (CLI, query string): 'straight', 'U' (either case) or ``n_joints``
+    comma-separated joint angles in deg [pitch1, yaw1, ...]. ValueError says what is wrong."""
+    t = str(text).strip()
+    if t.lower() == "straight":
+        return "straight"
+    if t.lower() == "u":
+        return "U"
+    parts = [p for p in t.replace(" ", "").split(",") if p != ""]
+    try:
+        angles = tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"shape must be 'straight', 'U' or {n_joints} comma-separated joint angles in deg, got {text!r}") from None
+    if len(angles) != n_joints:
+        raise ValueError(f"shape: expected {n_joints} comma-separated joint angles in deg, got {len(angles)} in {text!r}")
+    if not all(math.isfinite(a) for a in angles):
+        raise ValueError(f"shape: joint angles must be finite, got {text!r}")
+    return angles
+
+
+def shape_from_joints(robot: RobotModel, q_joints: np.ndarray) -> str | tuple[float, ...]:
+    """The label of a shape given in rad: 'straight', 'U', else the angles in deg (rounded to
+    1e-6 deg, so that equal shapes share a cache entry)."""
+    q = np.asarray(q_joints, float)
+    if np.allclose(q, robot.straight(), atol=1e-9):
+        return "straight"
+    if np.allclose(q, robot.u_shape(), atol=1e-9):
+        return "U"
+    return tuple(float(x) for x in np.round(np.degrees(q), 6))
+
+
 def link_in_head(robot: RobotModel, q_joints: np.ndarray, link: int = 3) -> pin.SE3:
     """X_HL: pose of link ``link`` (1-based) in the head frame for the shape ``q_joints``."""
     data = robot.model.createData()
@@ -265,3 +296,37 @@ def flight_envelope(
         robot=robot.spec.name, directions_deg=dirs, speed_m_s=speed, current_m_s=current, shape=shape_label(shape),
         failed=failed, profile=robot.spec.hydrodynamics.profile, margin=float(margin), cap_m_s=float(cap_m_s),
     )
+
+
+class EnvelopeCache:
+    """Envelopes computed once per (robot spec, shape, failed thrusters, margin, directions):
+    the spec carries the damping profile. Thread-safe; ``get`` computes on a miss."""
+
+    def __init__(self, max_entries: int = 64):
+        import threading
+
+        self._lock = threading.Lock()
+        self._entries: dict = {}
+        self.max_entries = int(max_entries)
+
+    def get(self, robot: RobotModel, shape="straight", failed=(), margin: float = DEFAULT_MARGIN,
+            step_deg: float = 10.0) -> FlightEnvelope:
+        label = shape_label(shape)
+        key = (robot.spec, label, tuple(sorted({int(k) for k in failed})), float(margin), float(step_deg))
+        with self._lock:
+            hit = self._entries.get(key)
+        if hit is not None:
+            return hit
+        env = flight_envelope(robot, shape, key[2], default_directions(step_deg), margin)
+        with self._lock:
+            if len(self._entries) >= self.max_entries:
+                self._entries.pop(next(iter(self._entries)))
+            self._entries[key] = env
+        return env
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+DEFAULT_CACHE = EnvelopeCache()
+"""The process's envelope cache (mission planning and the CLI use it)."""
