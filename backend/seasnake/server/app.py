@@ -28,7 +28,8 @@ import seasnake
 from seasnake.errors import SeasnakeError
 from seasnake.mission.spec import MissionError
 from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
-from seasnake.server.routers import health, missions, runs, terrains
+from seasnake.server.robots import RobotService
+from seasnake.server.routers import health, missions, robots, runs, terrains
 from seasnake.server.routers.deps import Settings, detail
 from seasnake.server.worker import RunWorker
 from seasnake.world.terrain import TerrainError
@@ -251,8 +252,9 @@ def create_app(
         max_mission_bytes=MAX_MISSION_BYTES,
         viewer_port=viewer_port,
     )
+    app.state.robots = RobotService()  # bundled robots, flight envelopes cached in memory
     _install_handlers(app)
-    for r in (health.router, terrains.router, missions.router, runs.router):
+    for r in (health.router, terrains.router, missions.router, runs.router, robots.router):
         app.include_router(r)
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)

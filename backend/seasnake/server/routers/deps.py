@@ -42,6 +42,11 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
+def get_robots(request: Request):
+    """The bundled robots and their envelope cache (``server.robots.RobotService``)."""
+    return request.app.state.robots
+
+
 def get_viewer(request: Request):
     return getattr(request.app.state, "viewer", None)
 
