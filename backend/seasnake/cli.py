@@ -1,4 +1,4 @@
-"""The ``seasnake`` command: ``serve``, ``run``, ``validate``, ``bench`` and
+"""The ``seasnake`` command: ``serve``, ``run``, ``validate``, ``bench``, ``envelope`` and
 ``mission check|schema|export|from-geojson``."""
 
 from __future__ import annotations
@@ -49,6 +49,89 @@ def _mission_check(args: argparse.Namespace) -> int:
         return 2
     kinds = ", ".join(seg.type for seg in spec.segments)
     print(f"{args.file}: valid mission '{spec.name}' (version {spec.version}, {len(spec.segments)} segments: {kinds})")
+    return _mission_plan_check(args.file, spec)
+
+
+def _mission_plan_check(file: str, spec) -> int:
+    """Plan the mission against its terrain (when the terrain file resolves) and the flight
+    envelope: print the planning error (exit 2) or the warnings."""
+    from seasnake.errors import SeasnakeError
+    from seasnake.mission.runner import load_robot_for, plan_mission, resolve_terrain
+
+    base = Path(file).resolve().parent
+    try:
+        world = resolve_terrain(spec, base)
+    except SeasnakeError as exc:
+        print(f"{file}: not planned (the terrain does not resolve here: {exc})")
+        return 0
+    try:
+        plan = plan_mission(spec, world, load_robot_for(spec, base))
+    except SeasnakeError as exc:
+        print(f"{file}: planning error: {exc}", file=sys.stderr)
+        return 2
+    where = f"against {world.label}" if world.label else "without a terrain"
+    print(f"{file}: planned {where}: nominal {plan.duration_s:.0f} s, {len(plan.warnings)} warnings")
+    names = {ps.index: ps.name for ps in plan.segments}
+    for k, msg in plan.warnings:
+        print(f"  warning: {names[k]}: {msg}")
+    return 0
+
+
+def _envelope(args: argparse.Namespace) -> int:
+    import time
+
+    from seasnake.control.envelope import default_directions, flight_envelope, parse_shape
+    from seasnake.errors import SeasnakeError
+    from seasnake.robot import build_model
+    from seasnake.robot.spec import load_robot
+
+    try:
+        spec = load_robot(args.robot).with_hydrodynamics_profile(args.profile)
+        robot = build_model(spec)
+        shape = parse_shape(args.shape, robot.n_joints)
+        bad = [k for k in args.failed if not 0 <= k < spec.n_thrusters]
+        if bad:
+            raise ValueError(f"--failed: thruster {bad[0]} is not in 0..{spec.n_thrusters - 1}")
+        t0 = time.perf_counter()
+        env = flight_envelope(robot, shape, tuple(args.failed), default_directions(args.step), margin=args.margin)
+        elapsed = time.perf_counter() - t0
+    except (SeasnakeError, ValueError) as exc:
+        msg = str(exc)
+        if msg.startswith("shape: "):
+            msg = f"--shape: {msg[len('shape: '):]}"
+        elif msg.startswith("shape") or "joint angle" in msg:
+            msg = f"--shape: {msg}"
+        elif msg.startswith("direction step"):
+            msg = f"--step: {msg}"
+        print(f"seasnake envelope: {msg}", file=sys.stderr)
+        return 2
+    png = None
+    if args.out:
+        from seasnake.mission.envelope_plot import write_envelope_png
+
+        slug = env.shape if isinstance(env.shape, str) else "shape"
+        slug += "".join(f"_T{k}" for k in env.failed) + f"_{env.profile}"
+        png = write_envelope_png(env, Path(args.out) / f"envelope_{slug}.png")
+    if args.json:
+        d = env.as_dict()
+        d["compute_time_s"] = elapsed
+        d["png"] = None if png is None else str(png)
+        print(json.dumps(d))
+        return 0
+    from seasnake.mission.envelope_plot import envelope_title
+
+    def cell(v: float) -> str:
+        return f">= {v:.3f}" if v >= env.cap_m_s - 1e-9 else f"{v:.3f}"
+
+    print(envelope_title(env))
+    print("directions relative to the level middle link 3: 0 deg forward, 90 deg starboard")
+    print(f"  {'direction':>9}  {'speed through water':>19}  {'current held':>12}")
+    print(f"  {'[deg]':>9}  {'[m/s]':>19}  {'[m/s]':>12}")
+    for d, v, c in zip(env.directions_deg, env.speed_m_s, env.current_m_s):
+        print(f"  {d:9.0f}  {cell(v):>19}  {cell(c):>12}")
+    print(f"current held from every direction: {env.min_current_m_s:.3f} m/s (computed in {elapsed:.2f} s)")
+    if png is not None:
+        print(f"wrote {png}")
     return 0
 
 
@@ -235,9 +318,19 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--only", default=None, help="one group: core, mission, exports, store, collision, planning, coverage, los, camera")
     b.add_argument("--quick", action="store_true", help="a short core run only (for smoke tests)")
     b.set_defaults(func=_bench)
+    e = sub.add_parser("envelope", help="flight envelope: highest speed through the water and current held, per direction")
+    e.add_argument("--shape", default="straight", help="'straight' (default), 'U' or 8 comma-separated joint angles, deg")
+    e.add_argument("--failed", type=int, nargs="+", default=[], metavar="K", help="failed thrusters (indices 0..11)")
+    e.add_argument("--profile", default=None, choices=("physical", "thesis_eq260"), help="damping profile (default: the robot file's)")
+    e.add_argument("--robot", default=None, help="robot TOML file (default: the bundled EELY500)")
+    e.add_argument("--step", type=float, default=15.0, help="direction step, deg (divides 360; default 15)")
+    e.add_argument("--margin", type=float, default=0.1, help="share of the thrust limits kept for control (default 0.1)")
+    e.add_argument("--out", default=None, help="folder for the polar plot PNG")
+    e.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    e.set_defaults(func=_envelope)
     m = sub.add_parser("mission", help="mission files: check one, print the JSON Schema")
     msub = m.add_subparsers(dest="mission_command", required=True)
-    mc = msub.add_parser("check", help="validate a mission file (YAML or JSON)")
+    mc = msub.add_parser("check", help="validate a mission file (YAML or JSON) and plan it against its terrain and the flight envelope")
     mc.add_argument("file")
     mc.set_defaults(func=_mission_check)
     ms = msub.add_parser("schema", help="print the mission JSON Schema")

@@ -174,6 +174,9 @@ class PlannedSegment:
 class MissionPlan:
     spec: MissionSpec
     segments: tuple[PlannedSegment, ...]
+    # planning warnings (segment index, message), emitted as "warning" events at the segment's
+    # start: a current within 20% of what the flight envelope holds (mission.envelope_check)
+    warnings: tuple[tuple[int, str], ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -290,7 +293,10 @@ PLANNERS: dict[str, Callable] = {
 
 
 def plan_mission(spec: MissionSpec, world: World, robot: RobotModel) -> MissionPlan:
-    """Plan every segment; raises GuidanceError / MissionRunError naming the segment."""
+    """Plan every segment; raises GuidanceError / MissionRunError naming the segment. The
+    mission's current is checked against the flight envelope of each segment's shape and
+    headings (``mission.envelope_check``): beyond it a MissionRunError naming the segment, the
+    current and the limit; within 20% of it a warning in ``MissionPlan.warnings``."""
     if any(i >= robot.spec.n_thrusters for i in spec.failed_thrusters):
         raise MissionRunError(f"failed_thrusters: {spec.failed_thrusters} names a thruster beyond 0..{robot.spec.n_thrusters - 1}")
     out = []
@@ -298,7 +304,15 @@ def plan_mission(spec: MissionSpec, world: World, robot: RobotModel) -> MissionP
         name = f"segments[{k}] ({seg.type})"
         duration, path, data = PLANNERS[seg.type](spec, seg, name, robot, world)
         out.append(PlannedSegment(k, seg.type, name, float(duration), path, data))
-    return MissionPlan(spec, tuple(out))
+    from seasnake.mission.envelope_check import check_currents
+
+    warnings = []
+    for c in check_currents(spec, out, robot):
+        if c.level == "error":
+            raise MissionRunError(f"{c.segment}: {c.message}")
+        if c.level == "warning":
+            warnings.append((c.index, c.message))
+    return MissionPlan(spec, tuple(out), tuple(warnings))
 
 
 # --------------------------------------------------------------------------------------------
@@ -814,6 +828,9 @@ def _assemble(ctx: _Context, plan: MissionPlan, outputs, status, reason, wall_s)
     face_seen = None
     for ps, t0, out in outputs:
         events.append(Event(t0, "segment_start", f"{ps.name} starts", ps.index))
+        for k, msg in plan.warnings:
+            if k == ps.index:
+                events.append(Event(t0, "warning", f"{ps.name}: {msg}", ps.index))
         for kind, msg in out.events:
             events.append(Event(t0, kind, f"{ps.name}: {msg}", ps.index))
         if len(out.t) == 0:
