@@ -3,6 +3,7 @@ dynamics: cross-track below 0.3 m after the first 30 m of each leg with ILOS, wh
 keeps the steady offset Delta v_c / sqrt(U^2 - v_c^2) on the cross-current legs."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from seasnake.guidance.los import LOSParams, WaypointPath, steady_cross_track_plain_los
@@ -40,12 +41,24 @@ def test_ilos_cross_track_below_0_3_m_after_30_m_of_each_leg(runs):
     assert max(worst) < 0.3, worst
 
 
+def speed_through_water(run, leg) -> float:
+    """Mean surge speed relative to the water over the last 200 steps after 30 m of a leg
+    (the U of the analytic offset: the path controller holds the speed over ground)."""
+    idx = np.flatnonzero((run.leg == leg) & (run.along_track > 30.0))[-200:]
+    u_r = []
+    for i in idx:
+        q = run.q[i]
+        R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        u_r.append(run.zeta[i, 0] - R[:, 0] @ np.array([0.0, 0.2, 0.0]))
+    return float(np.mean(u_r))
+
+
 def test_plain_los_keeps_the_analytic_offset_that_ilos_removes(runs):
-    e_ss = steady_cross_track_plain_los(LOOKAHEAD, SPEED, 0.2)
     for leg in (0, 2):  # legs across the current
+        e_ss = steady_cross_track_plain_los(LOOKAHEAD, speed_through_water(runs["los"], leg), 0.2)
         plain_end = after_30m(runs["los"], leg)[-200:].mean()
         ilos_end = after_30m(runs["ilos"], leg)[-200:].mean()
-        assert abs(abs(plain_end) - e_ss) < 0.1 * e_ss
+        assert abs(abs(plain_end) - e_ss) < 0.02 * e_ss
         assert abs(ilos_end) < 0.05
     # along the current (leg 1) plain LOS has no steady offset
     assert abs(after_30m(runs["los"], 1)[-200:].mean()) < 0.1

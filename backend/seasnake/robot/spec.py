@@ -143,6 +143,7 @@ class ControlGains:
     pose_ki_angular: float
     pose_kd_linear: float
     pose_kd_angular: float
+    path_kv_lateral: float
     joint_kp_nm_rad: float
     joint_kd_nms_rad: float
     joint_max_torque_nm: float

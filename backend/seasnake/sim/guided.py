@@ -10,6 +10,7 @@ import numpy as np
 from seasnake.control.allocation import allocate_bounded
 from seasnake.control.joint import JointGains, joint_pd
 from seasnake.control.path import PathControlState, PathGains, path_control
+from seasnake.control.pose import quat_to_R
 from seasnake.guidance.los import LOSParams, LOSState, WaypointPath, los_step
 from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
 from seasnake.physics.simulator import Plant, State
@@ -95,7 +96,9 @@ def run_waypoints(
         quat = state.q[[6, 3, 4, 5]]
         nu_ff = np.array([out.U_d, 0, 0, 0, 0, 0])
         M6, tau_ff, B6 = plant.control_terms(state.q, nu_ff)
-        tau, cst = path_control(pg, cst, out.U_d, out.quat_d_wxyz, quat, state.zeta[:6], plant.dt, M6, tau_ff)
+        R_nb = quat_to_R(quat)
+        v_r = state.zeta[:3] - R_nb.T @ v_c
+        tau, cst = path_control(pg, cst, out.U_d, out.quat_d_wxyz, quat, state.zeta[:6], plant.dt, M6, tau_ff, v_r=v_r)
         res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True, u_min=u_min)
         u = res.thrust
         tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
