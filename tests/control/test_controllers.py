@@ -51,13 +51,24 @@ def _Rz(a):
 
 
 # --- speed controller -----------------------------------------------------------------------
-def test_speed_gains_are_the_thesis_gains(rm):
+def test_speed_gains_linear_as_thesis_angular_an_attitude_hold(rm):
+    """Linear rows as Table B.1 (Kp 0.5, Ki 0, Kd 0.2, K_js 0.5); the angular rows of our
+    controller hold the attitude (the integral of the rate error is the attitude error): a PD
+    on attitude with natural frequency sqrt(Ki) and damping ratio Kp / (2 sqrt(Ki)) well
+    damped. The thesis's own controller (validation) keeps Table B.1 unchanged."""
+    from seasnake.validation.cases import thesis_gain_spec
+
     g = SpeedGains.from_spec(rm.spec.control)
-    # SPEC.md / Table B.1: Kp 0.5 / 0.1, Ki 0, Kd 0.2 / 0.05, K_js 0.5
-    np.testing.assert_array_equal(g.kp, [0.5] * 3 + [0.1] * 3)
-    np.testing.assert_array_equal(g.ki, [0.0] * 6)
-    np.testing.assert_array_equal(g.kd, [0.2] * 3 + [0.05] * 3)
+    np.testing.assert_array_equal(g.kp[:3], [0.5] * 3)
+    np.testing.assert_array_equal(g.ki[:3], [0.0] * 3)
+    np.testing.assert_array_equal(g.kd[:3], [0.2] * 3)
     assert g.k_js[0] == 0.5
+    w_n, zeta = np.sqrt(g.ki[3:]), g.kp[3:] / (2 * np.sqrt(g.ki[3:]))
+    assert np.all(w_n > 0.3) and np.all((zeta > 0.6) & (zeta < 1.0))
+    t = SpeedGains.from_spec(thesis_gain_spec(rm.spec).control)
+    np.testing.assert_array_equal(t.kp, [0.5] * 3 + [0.1] * 3)
+    np.testing.assert_array_equal(t.ki, [0.0] * 6)
+    np.testing.assert_array_equal(t.kd, [0.2] * 3 + [0.05] * 3)
 
 
 def test_joystick_to_nu_cmd(rm):
