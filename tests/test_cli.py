@@ -65,6 +65,8 @@ def test_run_writes_recording_exports_summary_and_plots(tmp_path):
     res = seasnake("run", str(repo / "missions" / "thesis_straight_sway.yaml"), "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "status" in res.stdout and "completed" in res.stdout
+    assert "ideal propulsive energy" in res.stdout and "electrical energy" in res.stdout
+    assert "thruster efficiency 0.4, hotel load 100 W" in res.stdout  # the assumptions, from the robot file
     assert "%" in res.stderr  # the progress bar
     names = {p.name for p in out.iterdir()}
     assert {"recording.npz", "recording.csv", "events.csv", "recording.mcap", "summary.json"} <= names

@@ -176,6 +176,13 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _power_assumptions(a: dict) -> str:
+    """The robot file's [power] figures behind the electrical energy, one line."""
+    battery = "battery not given" if a.get("battery_wh") is None else f"battery {a['battery_wh']:g} Wh"
+    return (f"thruster efficiency {a['thruster_efficiency']:g}, hotel load {a['hotel_load_w']:g} W,"
+            f" propellers {a['propeller_diameter_m']:g} m, {battery}")
+
+
 def _run(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -219,7 +226,10 @@ def _run(args: argparse.Namespace) -> int:
         ("status", s["status"] + (f" ({s['reason']})" if s["reason"] else "")),
         ("simulated", f"{s['duration_s']:.1f} s in {s['wall_time_s']:.1f} s ({_fmt(s['real_time_factor'])}x real time)"),
         ("distance", f"{s['distance_m']:.1f} m"),
-        ("energy (ideal thrust power)", f"{s['energy_J'] / 3600:.1f} Wh"),
+        ("ideal propulsive energy", f"{s['energy_J'] / 3600:.1f} Wh (mean {_fmt(s['propulsive_power_mean_W'])} W)"),
+        ("electrical energy", f"{s['electrical_energy_J'] / 3600:.1f} Wh (mean {_fmt(s['electrical_power_mean_W'])} W,"
+         f" hotel {s['hotel_energy_J'] / 3600:.1f} Wh)"),
+        ("  assumptions", _power_assumptions(s["power_assumptions"])),
         ("thrust impulse", f"{s['thrust_impulse_Ns']:.4g} N s"),
         ("coverage", "-" if s["coverage"] is None else f"{100 * s['coverage']:.1f} %"),
         ("min clearance", "-" if s["min_clearance_m"] is None else f"{s['min_clearance_m']:.2f} m"),

@@ -11,8 +11,31 @@ const state = { runs: [], current: null, timer: null };
 
 // summary keys shown first, with units in their names; the rest follow
 const SUMMARY_ORDER = ["status", "duration_s", "distance_m", "coverage", "min_clearance_m", "cross_track_rms_m",
-  "cross_track_max_m", "standoff_rms_m", "standoff_max_m", "energy_J", "thrust_impulse_Ns", "collisions",
-  "saturation_events", "warnings", "wall_time_s", "real_time_factor"];
+  "cross_track_max_m", "standoff_rms_m", "standoff_max_m", "energy_J", "propulsive_power_mean_W",
+  "electrical_energy_J", "electrical_power_mean_W", "hotel_energy_J", "power_assumptions", "thrust_impulse_Ns",
+  "collisions", "saturation_events", "warnings", "wall_time_s", "real_time_factor"];
+// what the energy keys mean (the row's tooltip and label): energy_J is the ideal (actuator-disk)
+// propulsive energy, a lower bound; the electrical figures rest on the robot file's [power]
+const SUMMARY_LABEL = {
+  energy_J: "ideal propulsive energy [Wh]",
+  propulsive_power_mean_W: "ideal propulsive power, mean [W]",
+  electrical_energy_J: "electrical energy [Wh] (assumptions below)",
+  electrical_power_mean_W: "electrical power, mean [W]",
+  hotel_energy_J: "hotel energy [Wh]",
+  power_assumptions: "power assumptions (robot file)",
+};
+// a nested dict (power_assumptions) as "name value, ..." in one row (one row per summary key)
+const nested = (d) => Object.entries(d).map(([k, v]) => `${k} ${fmt(v)}`).join(", ");
+const WH_KEYS = ["energy_J", "electrical_energy_J", "hotel_energy_J"];
+
+function summaryRow(k, v, label = k) {
+  let text = fmt(v);
+  if (k === "coverage" && typeof v === "number") text = `${(100 * v).toFixed(1)} %`;
+  else if (v && typeof v === "object" && !Array.isArray(v)) text = nested(v);
+  else if (WH_KEYS.includes(k) && typeof v === "number") text = fmt(v / 3600, 2);
+  return el("tr", { "data-testid": "summary-row", "data-key": k, title: k },
+    el("th", {}, label), el("td", { class: "num" }, text));
+}
 
 function renderSelect() {
   const sel = $("#run-mission");
@@ -50,8 +73,7 @@ function renderSummary(run) {
   const keys = [...SUMMARY_ORDER.filter((k) => k in s), ...Object.keys(s).filter((k) => !SUMMARY_ORDER.includes(k)
     && !["mission", "reason", "segments"].includes(k))];
   body.replaceChildren(
-    ...keys.map((k) => el("tr", { "data-testid": "summary-row", "data-key": k },
-      el("th", {}, k), el("td", { class: "num" }, k === "coverage" && typeof s[k] === "number" ? `${(100 * s[k]).toFixed(1)} %` : fmt(s[k])))),
+    ...keys.map((k) => summaryRow(k, s[k], SUMMARY_LABEL[k] || k)),
     ...(s.segments || []).map((g) => el("tr", { "data-testid": "summary-segment" },
       el("th", {}, `segment ${g.index}`), el("td", {}, `${g.type}, ${fmt(g.duration_s, 1)} s`))));
 }

@@ -76,6 +76,53 @@ def test_summary_figures_follow_from_the_recording(waypoint_run):
     assert kinds[0] == "segment_start" and kinds[-1] == "segment_end"
 
 
+def test_summary_energy_follows_the_power_model_of_the_robot_file(robot, waypoint_run):
+    """energy_J is the ideal actuator-disk energy of the recorded thrust (A and rho from the
+    robot file); electrical energy = propulsive / efficiency + hotel load x duration; the means
+    are the energies over the duration; the assumptions are the robot file's [power]."""
+    s, rec = waypoint_run.summary, waypoint_run.recording
+    pw, rho = robot.spec.power, robot.spec.environment.water_density_kg_m3
+    A = math.pi * pw.propeller_diameter_m**2 / 4
+    P = (np.abs(rec["thrust"]) ** 1.5).sum(axis=1) / math.sqrt(2 * rho * A)
+    assert s["energy_J"] == pytest.approx(np.trapezoid(P, rec.t), rel=1e-9)
+    assert s["hotel_energy_J"] == pytest.approx(pw.hotel_load_w * s["duration_s"], rel=1e-9)
+    assert s["electrical_energy_J"] == pytest.approx(s["energy_J"] / pw.thruster_efficiency + s["hotel_energy_J"], rel=1e-9)
+    assert s["electrical_power_mean_W"] == pytest.approx(s["electrical_energy_J"] / s["duration_s"])
+    assert s["propulsive_power_mean_W"] == pytest.approx(s["energy_J"] / s["duration_s"])
+    assert s["power_assumptions"] == {
+        "thruster_efficiency": 0.4, "hotel_load_w": 100.0, "propeller_diameter_m": 0.10, "battery_wh": 1200.0,
+        "water_density_kg_m3": 1025.0,
+    }
+    assert not any("battery" in w for w in s["warnings"])  # a 30 s mission in a 1.2 kWh battery
+
+
+def test_a_mission_beyond_the_battery_of_the_robot_file_gets_a_warning(tmp_path):
+    """A robot file with a 0.05 Wh (180 J) battery: the 100 W hotel load alone empties it in
+    1.8 s of a 5 s mission: a warning event at that time, in the summary's warnings, naming the
+    electrical energy and the battery in Wh. Without battery_wh there is no warning."""
+    from importlib import resources
+
+    text = (resources.files("seasnake.robot") / "robots" / "eely500.toml").read_text(encoding="utf-8")
+    assert text.count("battery_wh = 1200.0") == 1
+    tiny, none = tmp_path / "tiny.toml", tmp_path / "none.toml"
+    tiny.write_text(text.replace("battery_wh = 1200.0", "battery_wh = 0.05"), encoding="utf-8")
+    none.write_text(text.replace("battery_wh = 1200.0", ""), encoding="utf-8")
+    joy = [{"type": "joystick", "duration_s": 5.0, "schedule": [{"t_start_s": 0, "t_end_s": 5, "surge": 0.5}]}]
+
+    res = run_mission(mission(robot=str(tiny), segments=joy))
+    s = res.summary
+    assert res.status == "completed" and s["power_assumptions"]["battery_wh"] == 0.05
+    warn = [e for e in res.recording.events if e.kind == "warning" and "battery" in e.message]
+    assert len(warn) == 1 and warn[0].message in s["warnings"]
+    assert f"{s['electrical_energy_J'] / 3600:.4g} Wh" in warn[0].message and "0.05 Wh" in warn[0].message
+    assert s["electrical_energy_J"] > 0.05 * 3600
+    assert 0.0 < warn[0].t_s <= 180.0 / 100.0 + 1e-9  # the hotel load alone takes 1.8 s
+
+    res = run_mission(mission(robot=str(none), segments=joy))
+    assert res.summary["power_assumptions"]["battery_wh"] is None
+    assert not any("battery" in w for w in res.summary["warnings"])
+
+
 def test_cancel_keeps_what_was_recorded(robot):
     seen = []
 

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from seasnake.errors import SeasnakeError
 from seasnake.guidance.errors import GuidanceError
+from seasnake.mission.power import EnergyBudget, battery_warning, energy_budget, power_assumptions
 from seasnake.mission.recording import COLUMNS, Event, Recording
 from seasnake.mission.spec import MissionSpec, Pose
 from seasnake.physics.current import CurrentParams
@@ -42,7 +43,6 @@ from seasnake.sim.guard import STEP_FAILURES, LoopGuard
 from seasnake.world.terrain import Terrain, load_terrain_file
 
 REPO_DIR = Path(__file__).resolve().parents[3]
-WATER_DENSITY_KG_M3 = 1025.0
 
 
 class MissionRunError(SeasnakeError, ValueError):
@@ -53,16 +53,14 @@ class MissionRunError(SeasnakeError, ValueError):
 @dataclass(frozen=True)
 class RunnerSettings:
     """record_period_s: spacing of the Recording's rows, s (a multiple of the 0.02 s control
-    period). monitor_period_s: clearance and coverage sampling, s. propeller_diameter_m: for the
-    ideal (actuator-disk) power P = |T|^1.5 / sqrt(2 rho A) of each thruster, an assumption (the
-    SPEC gives no propeller data): the energy figure is a lower bound, the impulse is exact.
+    period). monitor_period_s: clearance and coverage sampling, s. (The power model's figures,
+    propeller diameter, efficiency, hotel load and battery, come from the robot file's [power].)
     waypoint_time_factor: a waypoints segment is given factor x length / speed + 60 s.
     saturation_share: a saturation event starts when this share of the live thrusters is at
     its limit and ends when it drops below; episodes less than saturation_merge_s apart merge."""
 
     record_period_s: float = 0.2
     monitor_period_s: float = 0.5
-    propeller_diameter_m: float = 0.10
     waypoint_time_factor: float = 3.0
     saturation_share: float = 0.25
     saturation_merge_s: float = 10.0  # saturation episodes closer than this are one event
@@ -880,6 +878,10 @@ def _assemble(ctx: _Context, plan: MissionPlan, outputs, status, reason, wall_s)
             data[c.name] = np.zeros((0,) if not c.components else (0, c.width))
     if status != "completed":
         events.append(Event(float(data["t"][-1]) if len(data["t"]) else 0.0, "cancelled" if status == "cancelled" else "failed", reason or status))
+    budget = _energy_budget(ctx, data["t"], data["thrust"])
+    battery = battery_warning(budget, ctx.robot.spec.power)
+    if battery is not None:
+        events.append(Event(budget.battery_empty_s, "warning", battery))
     events.sort(key=lambda e: (e.t_s, e.kind != "segment_start"))
     last_good = float(data["t"][-1]) if len(data["t"]) else 0.0
     spec = ctx.spec
@@ -892,7 +894,7 @@ def _assemble(ctx: _Context, plan: MissionPlan, outputs, status, reason, wall_s)
         "paths_ned": [None if out.path_ned is None else np.asarray(out.path_ned).tolist() for _, _, out in outputs],
     }
     rec = Recording(data, COLUMNS, tuple(events), meta, {})
-    summary = summarise(rec, outputs, ctx, status, reason, wall_s)
+    summary = summarise(rec, outputs, ctx, status, reason, wall_s, budget)
     return Recording(data, COLUMNS, tuple(events), meta, summary), face_seen
 
 
@@ -906,16 +908,25 @@ def _max_abs(x: np.ndarray) -> float | None:
     return float(np.max(np.abs(x))) if len(x) else None
 
 
-def summarise(rec: Recording, outputs, ctx: _Context, status: str, reason: str | None, wall_s: float) -> dict:
-    """The run's figures (SI units in the key names)."""
+def _energy_budget(ctx: _Context, t: np.ndarray, thrust: np.ndarray) -> EnergyBudget:
+    """The power model of the robot file over the recorded rows (seasnake.mission.power)."""
+    return energy_budget(t, thrust, ctx.robot.spec.power, ctx.robot.spec.environment.water_density_kg_m3)
+
+
+def summarise(
+    rec: Recording, outputs, ctx: _Context, status: str, reason: str | None, wall_s: float, budget: EnergyBudget | None = None
+) -> dict:
+    """The run's figures (SI units in the key names). Energy (seasnake.mission.power, over the
+    recorded rows): energy_J is the ideal actuator-disk (propulsive) energy, a lower bound;
+    electrical_energy_J adds the thruster efficiency and the hotel load of the robot file, whose
+    figures are listed in power_assumptions. budget: that model's result when already computed."""
     t = rec.t
     p = rec["p_n"]
     dt_rec = np.diff(t) if len(t) > 1 else np.zeros(0)
     thrust = rec["thrust"]
-    A = math.pi * (0.5 * ctx.settings.propeller_diameter_m) ** 2
-    power = (np.abs(thrust) ** 1.5).sum(axis=1) / math.sqrt(2.0 * WATER_DENSITY_KG_M3 * A)
+    if budget is None:
+        budget = _energy_budget(ctx, t, thrust)
     # trapezoidal integrals over the recorded rows (segment joins included)
-    energy = float(np.sum(0.5 * (power[1:] + power[:-1]) * dt_rec)) if len(t) > 1 else 0.0
     imp = np.abs(thrust).sum(axis=1)
     impulse = float(np.sum(0.5 * (imp[1:] + imp[:-1]) * dt_rec)) if len(t) > 1 else 0.0
     clear = rec["clearance"]
@@ -939,7 +950,12 @@ def summarise(rec: Recording, outputs, ctx: _Context, status: str, reason: str |
         "reason": reason,
         "duration_s": sim_s,
         "distance_m": float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0,
-        "energy_J": energy,
+        "energy_J": budget.propulsive_energy_j,  # ideal propulsive (actuator-disk) energy
+        "propulsive_power_mean_W": budget.propulsive_power_mean_w,
+        "electrical_energy_J": budget.electrical_energy_j,  # propulsive / efficiency + hotel
+        "electrical_power_mean_W": budget.electrical_power_mean_w,
+        "hotel_energy_J": budget.hotel_energy_j,
+        "power_assumptions": power_assumptions(ctx.robot.spec.power, ctx.robot.spec.environment.water_density_kg_m3),
         "thrust_impulse_Ns": impulse,
         "coverage": float(min(cov)) if cov else None,  # the lowest of the segments' target coverages
         "min_clearance_m": float(np.nanmin(clear)) if np.any(np.isfinite(clear)) else None,
