@@ -59,6 +59,9 @@ def test_demo_wall_mapping_meets_check_2(wall):
     assert s["standoff_rms_m"] <= 0.25
     assert s["min_clearance_m"] >= 0.5
     assert s["collisions"] == 0
+    # issue 10: with physical drag the whole demo needs little propulsive energy (843 Wh with
+    # the eq. 2.60 damping; a few tens of Wh of ideal actuator-disk energy now)
+    assert s["energy_J"] / 3600.0 < 50.0
     rec = wall.recording
     # the camera was re-aimed through the joints (head-camera pose optimisation)
     span = rec["q_joints"].max(axis=0) - rec["q_joints"].min(axis=0)
@@ -100,26 +103,33 @@ def test_seabed_lawnmower_tracks_its_lines(robot):
 
 
 def test_wall_mapping_with_current_and_failed_thruster_meets_check_2(robot):
-    """Check 2, degraded: the demo mission with thruster 7 failed and a 0.2 m/s current along
-    the wall (north). The robot holds at most about 0.26 m/s through the water along the wall
-    in this shape, so upstream lines progress at a few cm/s over ground: the reference governor
-    waits for it (lag-aware), and the mission takes about 3.8x the nominal pattern time
-    (6400 s simulated; 100% coverage, 1.95 m minimum clearance, stand-off RMS 0.13 m measured). A 0.2 m/s
-    current across the wall is beyond what the thrusters can push broadside against the
-    decided damping (about 0.1 m/s), so the along-wall direction is the case that can be flown.
-    Coverage and clearance are sampled every 1 s here (0.5 s in the nominal run): the robot
+    """Check 2, degraded (issue 10): the demo mission with thruster 7 failed and a constant
+    0.2 m/s current ACROSS the wall, toward it (east: the wall faces west), flown through the
+    runner with full dynamics. With physical drag the robot holds this broadside current
+    (the flight envelope gives it over 0.5 m/s); the same check-2 thresholds as the nominal
+    run. Coverage and clearance are sampled every 1 s (0.5 s in the nominal run): the robot
     moves < 0.25 m between samples."""
-    spec = load_mission(MISSIONS / "demo_wall_mapping.yaml").model_copy(update={
+    base = load_mission(MISSIONS / "demo_wall_mapping.yaml")
+    spec = base.model_copy(update={
         "failed_thrusters": [7],
-        "current": load_mission(MISSIONS / "demo_wall_mapping.yaml").current.model_copy(update={"speed_m_s": 0.2}),
+        "current": base.current.model_copy(update={"speed_m_s": 0.2, "direction_horizontal_deg": 90.0}),
     })
     from seasnake.mission.runner import RunnerSettings
 
     res = run_mission(spec, base_dir=REPO, robot=robot, settings=RunnerSettings(monitor_period_s=1.0))
     s = res.summary
     assert res.status == "completed", res.reason
-    assert s["coverage"] >= 0.80
-    assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
+    assert s["coverage"] >= 0.90
+    assert s["standoff_rms_m"] <= 0.25
+    assert s["min_clearance_m"] >= 0.5
+    assert s["collisions"] == 0
     assert np.all(res.recording["thrust"][:, 7] == 0.0)
-    # the current really pushed: the mission took longer than the nominal pattern time
-    assert s["duration_s"] > 1.5 * res.plan.duration_s
+    # the current really pushed toward the wall and the thrusters held it off: on average they
+    # balanced at least its broadside drag on links 2-5 (the head link is turned to the wall),
+    # and sum |T_j| bounds the net force they make
+    from seasnake.physics.hydro import LinkHydro
+
+    h = LinkHydro.from_spec(robot.spec)
+    v = 0.2
+    drag = float(sum(h.drag_coeff[i] * h.strip_w[i].sum() * v * v + h.D_L[i][1, 1] * v for i in range(1, 5)))
+    assert np.abs(res.recording["thrust"]).sum(axis=1).mean() >= drag

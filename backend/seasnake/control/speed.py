@@ -6,7 +6,7 @@
 
 The derivative acts on the measured acceleration (the command is piecewise constant), so
 a joystick step does not kick the thrusters. ``tau_ff`` is an optional model feed-forward of
-the velocity-dependent forces at nu_cmd (our field calibration; zero reproduces the thesis).
+the velocity-dependent forces at nu_cmd (our model-based addition; zero reproduces the thesis).
 The controller state is explicit: pass it in, get the next one out.
 """
 

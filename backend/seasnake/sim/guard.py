@@ -24,7 +24,7 @@ STEP_FAILURES = (NonFiniteError, FloatingPointError, np.linalg.LinAlgError, Over
 class LoopGuard:
     """poll(t_s) -> True asks the loop to stop (cancel); called every ``every_s`` of sim time,
     after the divergence checks. max_speed_m_s / max_rate_rad_s: a body velocity beyond these
-    (far outside what 12 x 85 N can drive) counts as divergence."""
+    (far outside what 12 x 50 N can drive) counts as divergence."""
 
     poll: Callable[[float], bool] | None = None
     every_s: float = 0.5

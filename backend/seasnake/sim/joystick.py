@@ -55,7 +55,7 @@ class ClosedLoopSettings:
     q_joints_d: np.ndarray  # (n_joints,) rad, the shape the joint PD holds
     allocator: str = "bounded"  # "bounded" | "pinv" (clipped by the thrusters' saturation)
     feedforward: bool | None = None  # None: as the robot file says
-    saturate_command: bool | None = None  # None: with the feed-forward (our calibration)
+    saturate_command: bool | None = None  # None: with the feed-forward (our controller)
     v_c_n: np.ndarray = field(default_factory=lambda: np.zeros(3))  # m/s NED, constant
     current: CurrentParams | None = None  # a Gauss-Markov current instead of v_c_n
     seed: int = 0  # for the current process
