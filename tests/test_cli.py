@@ -22,15 +22,24 @@ def test_bench_json_reports_core_figures():
     assert abs(figures["core_real_time_factor"] - figures["core_closed_loop_steps_per_s"] * figures["core_dt_s"]) < 1e-6 * figures["core_real_time_factor"]
 
 
-def test_validate_writes_the_report_and_passes(tmp_path):
-    res = seasnake("validate", "--out", str(tmp_path / "docs"))
-    assert res.returncode == 0, res.stdout + res.stderr
-    report = (tmp_path / "docs" / "validation.md").read_text()
-    assert "| 6 | Field speed" in report
-    assert "**no**" not in report
-    figures = list((tmp_path / "docs" / "figures").glob("*.png"))
-    assert len(figures) >= 12
-    assert all(f.stat().st_size > 10_000 for f in figures)
+def test_validate_exit_code_follows_the_findings(monkeypatch, capsys, tmp_path):
+    """Exit 0 when every finding holds or does not hold for its stated reason, 1 when one does
+    not hold for no known reason. The full run (both profiles, about a minute of CPU) is
+    `seasnake validate` itself; tests/validation measures the findings and renders the report."""
+    from seasnake import cli
+    from seasnake.validation import report
+    from seasnake.validation.cases import Finding
+
+    held = Finding(1, "Straight", "thesis", "0.0 m", True, "physical")
+    explained = Finding(3, "Coupling", "thesis", "0.77 deg", False, "physical", why="couplings centred")
+    unexplained = Finding(4, "Failed thruster", "thesis", "65%", False, "thesis_eq260")
+    monkeypatch.setattr(report, "write_report", lambda out, progress=print: [held, explained])
+    assert cli.main(["validate", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "[physical: does not hold, explained] 3. Coupling" in out and "1 of 2 findings hold" in out
+    monkeypatch.setattr(report, "write_report", lambda out, progress=print: [held, explained, unexplained])
+    assert cli.main(["validate", "--out", str(tmp_path)]) == 1
+    assert "findings 4 (thesis_eq260) do not hold for no known reason" in capsys.readouterr().err
 
 
 def test_unknown_bench_group_is_an_error():

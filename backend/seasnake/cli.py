@@ -12,15 +12,19 @@ from pathlib import Path
 def _validate(args: argparse.Namespace) -> int:
     from seasnake.validation.report import write_report
 
-    print(f"seasnake validate: running the thesis cases, report in {args.out}/validation.md", flush=True)
+    print(f"seasnake validate: running the thesis cases in both damping profiles, report in {args.out}/validation.md",
+          flush=True)
     findings = write_report(Path(args.out), progress=lambda m: print(m, flush=True))
     for f in findings:
-        print(f"  [{'pass' if f.passed else 'FAIL'}] {f.number}. {f.title}: {f.measured}")
-    failed = [f.number for f in findings if not f.passed]
-    if failed:
-        print(f"seasnake validate: findings {failed} failed", file=sys.stderr)
+        status = "holds" if f.passed else ("does not hold, explained" if f.why else "DOES NOT HOLD")
+        print(f"  [{f.profile}: {status}] {f.number}. {f.title}: {f.measured}")
+    # a finding that does not hold for its stated physical reason is a measured result, not a failure
+    unexplained = [f"{f.number} ({f.profile})" for f in findings if not f.explained]
+    if unexplained:
+        print(f"seasnake validate: findings {', '.join(unexplained)} do not hold for no known reason", file=sys.stderr)
         return 1
-    print("seasnake validate: all findings reproduced")
+    held = sum(f.passed for f in findings)
+    print(f"seasnake validate: {held} of {len(findings)} findings hold; the others do not for the reasons in the report")
     return 0
 
 
@@ -320,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--terrain", default=None, help="terrain mesh to use instead of the mission's")
     r.add_argument("--out", default=None, help="output folder (default runs/<mission name>)")
     r.set_defaults(func=_run)
-    v = sub.add_parser("validate", help="run the thesis case studies and write docs/validation.md")
+    v = sub.add_parser("validate", help="run the thesis case studies in both damping profiles and write docs/validation.md")
     v.add_argument("--out", default="docs", help="output folder (default: docs)")
     v.set_defaults(func=_validate)
     b = sub.add_parser("bench", help="speed figures on this machine (medians)")

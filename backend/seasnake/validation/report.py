@@ -1,4 +1,5 @@
-"""``seasnake validate``: run the thesis cases, write docs/validation.md with figures."""
+"""``seasnake validate``: run the thesis cases in both damping profiles, write
+docs/validation.md (the findings side by side) with figures."""
 
 from __future__ import annotations
 
@@ -12,22 +13,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from seasnake.physics.hydro import LinkHydro  # noqa: E402
 from seasnake.physics.simulator import DEFAULT_CONTROL_DT_S, DEFAULT_INTEGRATION_DT_S  # noqa: E402
-from seasnake.robot.model import build_model  # noqa: E402
 from seasnake.robot.spec import eely500  # noqa: E402
 from seasnake.sim.joystick import JoystickRun  # noqa: E402
 from seasnake.validation.cases import (  # noqa: E402
-    AXES,
     COMMAND_S,
+    PROFILES,
     REST_S,
-    SHAPES,
-    Case,
+    REST_TILT_S,
+    STEADY_S,
     Finding,
-    all_cases,
     body_rotation_vectors,
     findings,
-    run_case,
-    thesis_gain_spec,
+    run_profile,
 )
 
 
@@ -62,45 +61,67 @@ def plot_case(run: JoystickRun, title: str, path: Path) -> None:
     plt.close(fig)
 
 
-def _table(rows: list[Finding]) -> str:
-    out = ["| # | finding | thesis | seasnake (measured) | pass |", "| --- | --- | --- | --- | --- |"]
-    for f in rows:
-        out.append(f"| {f.number} | {f.title} | {f.thesis} | {f.measured} | {'yes' if f.passed else '**no**'} |")
+PROFILE_LABELS = {"physical": "physical (default)", "thesis_eq260": "thesis_eq260"}
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def findings_table(results: dict[str, list[Finding]]) -> str:
+    """Markdown table of the findings, the profiles side by side."""
+    profiles = list(results)
+    head = "| # | finding | thesis | " + " | ".join(f"{PROFILE_LABELS.get(p, p)}: measured | holds" for p in profiles) + " |"
+    out = [head, "| --- | --- | --- | " + " | ".join("--- | ---" for _ in profiles) + " |"]
+    for row in zip(*results.values()):
+        f0 = row[0]
+        cells = " | ".join(f"{_cell(f.measured)} | {'yes' if f.passed else '**no**'}" for f in row)
+        out.append(f"| {f0.number} | {f0.title} | {_cell(f0.thesis)} | {cells} |")
     return "\n".join(out)
 
 
+def _number(rows: list[Finding], number: int) -> Finding:
+    return next(f for f in rows if f.number == number)
+
+
+def not_holding_reasons(results: dict[str, list[Finding]]) -> list[str]:
+    lines = []
+    for profile, rows in results.items():
+        for f in rows:
+            if not f.passed:
+                reason = f.why or "**no known physical reason: a regression to investigate.**"
+                lines.append(f"- Finding {f.number} in `{profile}`: {reason}")
+    return lines or ["- Every finding holds in both profiles."]
+
+
 def write_report(out_dir: Path = Path("docs"), progress=print) -> list[Finding]:
-    """Run every case, write ``out_dir/validation.md`` and ``out_dir/figures/*.png``."""
+    """Run every case in both damping profiles, write ``out_dir/validation.md`` and
+    ``out_dir/figures/<profile>/*.png``; returns the findings, profile by profile (PROFILES)."""
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
-    fig_dir = out_dir / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
     spec = eely500()
-    robot = build_model(spec)
-    thesis_robot = build_model(thesis_gain_spec(spec))
-    runs: dict[str, JoystickRun] = {}
-    for case in all_cases():
-        progress(f"  case {case.name}")
-        runs[case.name] = run_case(case, robot)
-    thesis_runs = {}
-    for shape in SHAPES:
-        for axis in AXES:
-            progress(f"  case {shape}_{axis} with the thesis controller")
-            thesis_runs[f"{shape}_{axis}"] = run_case(Case(shape, axis), thesis_robot)
-    progress("  findings (including a 1500 s U-shape rest)")
-    result = findings(runs, thesis_runs, robot)
-    figures = []
-    for name, run in runs.items():
-        path = fig_dir / f"{name}.png"
-        plot_case(run, name.replace("_", " "), path)
-        figures.append((name, path))
-    for name in ("straight_sway", "U_heave"):
-        path = fig_dir / f"{name}_thesis_controller.png"
-        plot_case(thesis_runs[name], f"{name.replace('_', ' ')} (thesis controller)", path)
-        figures.append((f"{name} (thesis controller)", path))
+    results: dict[str, list[Finding]] = {}
+    figures: dict[str, list[tuple[str, Path]]] = {}
+    for profile in PROFILES:
+        fig_dir = out_dir / "figures" / profile
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        measured = run_profile(profile, spec, progress=progress)
+        progress(f"  [{profile}] findings (including a {REST_TILT_S:.0f} s U-shape rest)")
+        results[profile] = findings(measured)
+        figures[profile] = []
+        for name, run in measured.runs.items():
+            path = fig_dir / f"{name}.png"
+            plot_case(run, f"{name.replace('_', ' ')} ({profile})", path)
+            figures[profile].append((name, path))
+        for name in ("straight_sway", "U_heave"):
+            path = fig_dir / f"{name}_thesis_controller.png"
+            plot_case(measured.thesis_runs[name], f"{name.replace('_', ' ')} (thesis controller, {profile})", path)
+            figures[profile].append((f"{name} (thesis controller)", path))
     elapsed = time.perf_counter() - t0
 
     c = spec.control
+    f6 = _number(results[PROFILES[0]], 6).values
+    surge_capacity = f6["attainable_scale"] * f6["surge_force_n"]
     lines = [
         "# seasnake validation against the thesis cases",
         "",
@@ -108,32 +129,64 @@ def write_report(out_dir: Path = Path("docs"), progress=print) -> list[Finding]:
         " and field experiments (chapter 5), as decided in SPEC.md: straight shape and U-shape (all"
         f" pitch joints 45 deg); full joystick for {COMMAND_S:.0f} s, {REST_S:.0f} s rest, full joystick"
         " the other way; surge, sway and heave in the BODY frame (head link); all thrusters, and thruster 7"
-        " failed. No current, perfect measurements, as in the thesis.",
+        " failed; and the thesis's controller unchanged. No current, perfect measurements, as in the thesis.",
         "",
-        "## Findings",
+        "Every case runs in both damping profiles of the robot file (SPEC.md, hydrodynamics per link):"
+        " `physical`, the default (quadratic cross-flow drag with C_D"
+        f" {spec.hydrodynamics.physical.crossflow_cd} over the hydrodynamic length, axial drag X_uu |u| u, roll"
+        " damping, a small centred linear term), and `thesis_eq260` (thesis eq. 2.60 as printed, moved from the"
+        " link-end frame to the link centre, plus strips with C_D"
+        f" {spec.hydrodynamics.thesis_eq260.crossflow_drag_cd}), kept only to reproduce the thesis. The"
+        " thresholds are the same in both; a finding that does not hold is reported as measured, with its"
+        " reason below.",
         "",
-        _table(result),
+        "## Findings in both damping profiles",
         "",
-        "## Calibration (finding 6)",
+        findings_table(results),
         "",
-        f"- Thrust limit {spec.max_thrust_n.max():.0f} N per thruster (`robots/eely500.toml`). The decided"
-        " linear damping (eq. 2.60) gives the straight robot a surge damping of"
-        f" {robot_surge_damping(spec):.0f} N/(m/s), so 0.5 m/s needs about {0.5 * robot_surge_damping(spec):.0f} N"
-        " of surge force; the side thrusters' roll moment must be cancelled by the top/bottom ones, which"
-        " limits the useful surge force to about 3.3 times the per-thruster limit.",
-        f"- Speed controller in acceleration form with the thesis gains K_p = {c.kp_linear}/{c.kp_angular},"
-        f" K_d = {c.kd_linear}/{c.kd_angular}, K_i = {c.ki_linear}/{c.ki_angular}, K_js = {c.k_js_m_s} m/s, plus"
-        " a model feed-forward of the velocity-dependent forces at the commanded velocity, the command"
-        " saturated to 90% of what the thrusters can hold in the current shape (`control.speed."
-        "attainable_command`), and direction-preserving bounded allocation.",
-        "- With the thesis's controller unchanged (K_i = 0, no feed-forward, same thrusters) the robot only"
-        " reaches the speed in finding 6: a proportional-only acceleration command a_c = K_p (nu_cmd - nu)"
-        " with tau = M a_c balances the damping at u = K_p m u_cmd / (K_p m + d), i.e."
-        f" {thesis_speed_estimate(spec):.3f} m/s for m = {robot_surge_mass(spec):.0f} kg (rigid + added mass) and"
-        f" d = {robot_surge_damping(spec):.0f} N s/m. That steady-state error of a P controller against"
-        " strong damping, not the thrusters, explains most of the gap between the thesis's Gazebo model"
-        " (0.15 m/s) and the field (0.5 m/s); the thesis also blamed the lagged added-mass filter, which"
-        " this model does not have (added mass is in M(q)).",
+        "## Where a finding does not hold",
+        "",
+        *not_holding_reasons(results),
+        "",
+        "## Thrust margin (finding 6)",
+        "",
+        f"- Thrusters rated {spec.max_thrust_n.max():.0f} N forward, {-spec.min_thrust_n.min():.0f} N reverse"
+        " (`robots/eely500.toml`: a hardware assumption, a small electric ROV thruster class, never calibrated on"
+        f" a measured speed). The field speed of about 0.5 m/s is the joystick scale K_js = {c.k_js_m_s} m/s, so"
+        " finding 6 asks whether the robot tracks that command with the rated thrust, and with what margin. The"
+        " side thrusters' roll moment must be cancelled by the top/bottom ones, which limits the useful surge"
+        f" force to {surge_capacity:.0f} N, {surge_capacity / spec.max_thrust_n.max():.2f} times the forward rating"
+        " of one thruster (the attainable scale times the surge force below).",
+    ]
+    for profile, rows in results.items():
+        f6 = _number(rows, 6).values
+        pspec = spec.with_hydrodynamics_profile(profile)
+        lines.append(
+            f"- `{profile}`: steady surge at {c.k_js_m_s} m/s needs {surge_drag(pspec, c.k_js_m_s):.1f} N of axial"
+            f" force, {surge_drag_law(pspec)}; the thrusters can hold {f6['attainable_scale']:.2f} times that wrench"
+            f" (about {f6['top_speed_m_s']:.2f} m/s); in the last {STEADY_S:.0f} s of the command the thrusters run at"
+            f" {100 * f6['mean_share']:.0f}% of their rating on average, {100 * f6['peak_share']:.0f}% at most."
+        )
+    lines += [
+        f"- Our speed controller: acceleration form with K_p = {c.kp_linear}/{c.kp_angular},"
+        f" K_d = {c.kd_linear}/{c.kd_angular}, K_i = {c.ki_linear}/{c.ki_angular}, K_js = {c.k_js_m_s} m/s"
+        f" (`[control]` of the robot file), plus"
+        + (" a model feed-forward of the velocity-dependent forces at the commanded velocity," if c.damping_feedforward else "")
+        + " the command saturated to 90% of what the thrusters can hold in the current shape (scaled by the"
+        " measured drag exponent: the square root of the attainable scale where drag is quadratic;"
+        " `control.speed.attainable_command`), and direction-preserving bounded allocation.",
+        "- The thesis's controller unchanged (Table B.1: K_p = 0.5/0.1, K_d = 0.2/0.05, K_i = 0, no feed-forward,"
+        " same thrusters): a proportional-only acceleration command a_c = K_p (nu_cmd - nu) with tau = M a_c"
+        " balances the surge damping where K_p m (u_cmd - u) = d u + X_uu u^2, with m ="
+        f" {robot_surge_mass(spec):.0f} kg (rigid + added mass): "
+        + "; ".join(
+            f"`{profile}` {thesis_speed_estimate(spec.with_hydrodynamics_profile(profile)):.3f} m/s (simulated:"
+            f" {_number(rows, 6).values['thesis_speed_max_m_s']:.3f} m/s max,"
+            f" {_number(rows, 6).values['thesis_speed_avg_m_s']:.3f} m/s average over the command)"
+            for profile, rows in results.items()
+        )
+        + ". The thesis's Gazebo model reached 0.15 m/s; it also blamed the lagged added-mass filter, which this"
+        " model does not have (added mass is in M(q)).",
         "",
         "## Model and numerics",
         "",
@@ -148,20 +201,37 @@ def write_report(out_dir: Path = Path("docs"), progress=print) -> list[Finding]:
         "## Figures",
         "",
     ]
-    for name, path in figures:
-        lines.append(f"### {name.replace('_', ' ')}")
+    for profile, figs in figures.items():
+        lines.append(f"### Profile `{profile}`")
         lines.append("")
-        lines.append(f"![{name}](figures/{path.name})")
-        lines.append("")
+        for name, path in figs:
+            lines.append(f"#### {name.replace('_', ' ')} ({profile})")
+            lines.append("")
+            lines.append(f"![{name} ({profile})](figures/{profile}/{path.name})")
+            lines.append("")
     (out_dir / "validation.md").write_text("\n".join(lines), encoding="utf-8")
-    return result
+    return [f for rows in results.values() for f in rows]
 
 
-def robot_surge_damping(spec) -> float:
-    """N s/m: surge coefficient of the decided linear damping, summed over links (eq. 2.60)."""
-    h, env = spec.hydrodynamics, spec.environment
-    L = sum(spec.geometry.link_lengths_m)
-    return env.water_density_kg_m3 * np.pi * L * h.linear_drag_cd * h.linear_drag_vref_m_s * h.linear_drag_beta
+def _surge_coefficients(spec) -> tuple[float, float]:
+    """(d N s/m, X_uu kg/m): linear and quadratic surge damping of the straight robot, summed
+    over links in the spec's damping profile (the axial force is along every link's x)."""
+    hydro = LinkHydro.from_spec(spec)
+    return float(hydro.D_L[:, 0, 0].sum()), float(hydro.axial_coeff.sum())
+
+
+def surge_drag(spec, speed_m_s: float) -> float:
+    """N: surge damping force of the straight robot at ``speed_m_s``, d u + X_uu u^2."""
+    d, x_uu = _surge_coefficients(spec)
+    return d * speed_m_s + x_uu * speed_m_s**2
+
+
+def surge_drag_law(spec) -> str:
+    """The surge damping of the spec's profile, as text with its coefficients."""
+    d, x_uu = _surge_coefficients(spec)
+    terms = [f"d u with d = {d:.0f} N s/m (eq. 2.60 as printed, beta = {spec.hydrodynamics.thesis_eq260.linear_drag_beta})"] if d else []
+    terms += [f"X_uu u^2 with X_uu = {x_uu:.1f} kg/m (axial drag, summed over links)"] if x_uu else []
+    return " plus ".join(terms) or "no surge damping"
 
 
 def robot_surge_mass(spec) -> float:
@@ -169,8 +239,9 @@ def robot_surge_mass(spec) -> float:
     return spec.mass.total_dry_mass_kg * (1.0 + spec.hydrodynamics.surge_added_mass_ratio)
 
 
-def thesis_speed_estimate(spec) -> float:
-    """m/s: steady surge of the P-only acceleration-form controller (thesis gains, K_i = 0)."""
-    m, d, kp = robot_surge_mass(spec), robot_surge_damping(spec), 0.5
-    return kp * m * spec.control.k_js_m_s / (kp * m + d)
-
+def thesis_speed_estimate(spec, kp: float = 0.5) -> float:
+    """m/s: steady surge of the P-only acceleration-form controller (thesis gains, K_i = 0,
+    no feed-forward): the root of K_p m (u_cmd - u) = d u + X_uu u^2."""
+    m, (d, x_uu) = robot_surge_mass(spec), _surge_coefficients(spec)
+    a, b, c = x_uu, d + kp * m, -kp * m * spec.control.k_js_m_s
+    return -c / b if a == 0.0 else (-b + np.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
