@@ -171,7 +171,7 @@ def _assert_min_norm(B, tau, u, alive=None, eps=1e-6):
     u_p = allocate_pinv(B, tau, alive)
     sigma_min = np.linalg.svd(Ba, compute_uv=False)[-1]
     bias = lam / (sigma_min**2 + lam) * np.linalg.norm(u_p)
-    assert bias < 0.1  # N: the regularisation is small next to 85 N limits
+    assert bias < 0.1  # N: the regularisation is small next to the 40-50 N limits
     np.testing.assert_allclose(u, u_p, atol=max(1e-3, 1.01 * bias))
 
 
@@ -277,6 +277,31 @@ def test_saturated_weighted_problem_against_lsq_linear(B_u, u_max, rm):
     cost = lambda u: float(np.sum((A @ u - b) ** 2))  # noqa: E731
     assert cost(res.thrust) == pytest.approx(cost(ref.x), rel=1e-6)
     np.testing.assert_allclose(res.thrust, ref.x, atol=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_asymmetric_limits_against_lsq_linear(B_straight, B_u, rm, seed):
+    """The robot file's 50 N forward / 40 N reverse ratings: the bounded allocation honours
+    [u_min, u_max] and reaches the optimum of the same weighted, regularised least squares
+    solved by a second algorithm (scipy's BVLS) with those bounds."""
+    u_hi, u_lo = rm.spec.max_thrust_n, rm.spec.min_thrust_n
+    assert np.all(u_hi == 50.0) and np.all(u_lo == -40.0)
+    W = np.asarray(rm.spec.control.allocation_weights)
+    rng = np.random.default_rng(seed)
+    B = B_u if seed % 2 else B_straight
+    tau = rng.normal(size=6) * np.array([150.0, 150.0, 150.0, 10.0, 80.0, 80.0])
+    res = allocate_bounded(B, tau, u_hi, weights=W, u_min=u_lo)
+    assert np.all(res.thrust <= u_hi + 1e-9) and np.all(res.thrust >= u_lo - 1e-9)
+    lam = _reg(B, w2=W**2)
+    A = np.vstack([W[:, None] * B, math.sqrt(lam) * np.eye(12)])
+    b = np.r_[W * tau, np.zeros(12)]
+    ref = lsq_linear(A, b, bounds=(u_lo, u_hi), method="bvls", tol=1e-14)
+    cost = lambda u: float(np.sum((A @ u - b) ** 2))  # noqa: E731
+    assert cost(res.thrust) == pytest.approx(cost(ref.x), rel=1e-6)
+    # these wrenches drive some thrusters to the reverse limit, which counts as saturated
+    # although |u| < u_max there
+    at_rev = res.thrust <= u_lo + 1e-6
+    assert at_rev.any() and np.all(res.saturated[at_rev])
 
 
 def test_non_finite_wrench_rejected(B_straight, u_max):
