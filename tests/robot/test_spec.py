@@ -328,3 +328,32 @@ def test_thruster_on_a_link_the_smaller_robot_lacks():
     d = _three_link_robot()
     d["thrusters"][1]["link"] = 4  # valid for EELY500, not for 3 links
     _expect_field(d, "thrusters[1].link")
+
+
+def test_damping_profile_and_thrust_ratings_are_validated():
+    d = _bundled_dict()
+    d["hydrodynamics"]["profile"] = "gazebo"
+    assert "physical" in str(_expect_field(d, "hydrodynamics.profile"))
+    d = _bundled_dict()
+    del d["hydrodynamics"]["physical"]["crossflow_cd"]
+    _expect_field(d, "hydrodynamics.physical.crossflow_cd")
+    d = _bundled_dict()
+    d["hydrodynamics"]["thesis_eq260"]["linear_drag_beta"] = -0.1
+    _expect_field(d, "hydrodynamics.thesis_eq260.linear_drag_beta")
+    d = _bundled_dict()
+    del d["thrusters"][3]["max_reverse_thrust_n"]
+    _expect_field(d, "thrusters[3].max_reverse_thrust_n")
+    d = _bundled_dict()
+    d["power"]["thruster_efficiency"] = 1.5
+    _expect_field(d, "power.thruster_efficiency")
+
+
+def test_profile_switch_keeps_everything_else():
+    spec = eely500()
+    assert spec.hydrodynamics.profile == "physical"
+    other = spec.with_hydrodynamics_profile("thesis_eq260")
+    assert other.hydrodynamics.profile == "thesis_eq260"
+    assert other.with_changes(hydrodynamics=spec.hydrodynamics) == spec
+    assert spec.with_hydrodynamics_profile(None) is spec
+    with pytest.raises(ValueError, match="profile"):
+        spec.with_hydrodynamics_profile("gazebo")

@@ -334,29 +334,11 @@ def _environment(r: _Reader) -> Environment:
     return e
 
 
-def _physical(r: _Reader) -> PhysicalDamping:
-    p = PhysicalDamping(
-        crossflow_cd=r.number("crossflow_cd", _nonneg),
-        skin_friction_cf=r.number("skin_friction_cf", _nonneg),
-        end_cap_cd=r.number("end_cap_cd", _nonneg),
-        appendage_area_m2=r.number("appendage_area_m2", _nonneg),
-        roll_damping_ratio=r.number("roll_damping_ratio", _nonneg),
-        linear_speed_m_s=r.number("linear_speed_m_s", _nonneg),
-    )
+def _nonneg_table(r: _Reader, cls):
+    """A frozen dataclass whose fields are all non-negative numbers, one key per field."""
+    values = {name: r.number(name, _nonneg) for name in cls.__dataclass_fields__}
     r.done()
-    return p
-
-
-def _thesis(r: _Reader) -> ThesisDamping:
-    t = ThesisDamping(
-        linear_drag_cd=r.number("linear_drag_cd", _nonneg),
-        linear_drag_vref_m_s=r.number("linear_drag_vref_m_s", _nonneg),
-        linear_drag_beta=r.number("linear_drag_beta", _nonneg),
-        linear_drag_gamma=r.number("linear_drag_gamma", _nonneg),
-        crossflow_drag_cd=r.number("crossflow_drag_cd", _nonneg),
-    )
-    r.done()
-    return t
+    return cls(**values)
 
 
 def _hydro(r: _Reader) -> Hydrodynamics:
@@ -364,8 +346,8 @@ def _hydro(r: _Reader) -> Hydrodynamics:
         profile=r.string("profile", HYDRO_PROFILES),
         surge_added_mass_ratio=r.number("surge_added_mass_ratio", _nonneg),
         strip_points_per_link=r.integer("strip_points_per_link", 1, 64),
-        physical=_physical(r.sub("physical")),
-        thesis_eq260=_thesis(r.sub("thesis_eq260")),
+        physical=_nonneg_table(r.sub("physical"), PhysicalDamping),
+        thesis_eq260=_nonneg_table(r.sub("thesis_eq260"), ThesisDamping),
     )
     r.done()
     return h
