@@ -303,7 +303,8 @@ def _serve(args: argparse.Namespace) -> int:
     from seasnake.server.serve import ServeError, serve
 
     try:
-        serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir)
+        serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir,
+              allow_origins=args.allow_origin)
     except ServeError as exc:
         print(f"seasnake serve: {exc}", file=sys.stderr)
         return 2
@@ -318,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=int, default=8000, help="HTTP port of the API and dashboard (default 8000)")
     sv.add_argument("--viewer-port", type=int, default=8080, help="port of the viser 3D viewer (default 8080; 0 = any free port)")
     sv.add_argument("--data-dir", default=None, help="store folder (SQLite + files); default $SEASNAKE_DATA_DIR, else ~/.local/share/seasnake")
+    sv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                    help="also accept requests from pages of ORIGIN (e.g. https://lab.example); repeatable. "
+                         "Others are refused with 403 (the server's own addresses always work)")
     sv.set_defaults(func=_serve)
     r = sub.add_parser("run", help="simulate a mission file; writes the recording, exports, summary and plots")
     r.add_argument("mission", help="mission file (YAML or JSON)")

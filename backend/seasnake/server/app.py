@@ -6,6 +6,10 @@ start), the RunWorker (runs in child processes), and the viser Viewer when ``vie
 set. On exit they are closed in reverse order; runs still going are left for the next start to
 show as interrupted.
 
+Built by ``seasnake serve`` (``origin_policy`` given), every request passes
+``origins.OriginGuard`` first: a ``Host`` that is not this server's is answered 421, a foreign
+``Origin`` (or, without one, ``Sec-Fetch-Site: cross-site``) 403, before anything is read.
+
 Errors are JSON ``{"detail": {"message", "problems": [{"path", "message", "value"}], "error"}}``
 with 400 (bad input: mission field, terrain check), 404, 409 (conflict), 413 (too large),
 415 (content type), 422 (request shape).
@@ -28,6 +32,7 @@ import seasnake
 from seasnake.errors import SeasnakeError
 from seasnake.mission.spec import MissionError
 from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
+from seasnake.server.origins import OriginGuard, OriginPolicy
 from seasnake.server.robots import RobotService
 from seasnake.server.routers import health, missions, robots, runs, terrains
 from seasnake.server.routers.deps import Settings, detail
@@ -146,8 +151,10 @@ def _start_viewer(app: FastAPI, store: Store, worker: RunWorker, host: str, port
     from seasnake.server.viewer import Viewer
 
     robot = build_model(eely500())
-    backend = StoreBackend(store, worker, max_upload_bytes=app.state.settings.max_upload_bytes)
-    viewer = Viewer(backend, robot, host=host, port=port).start()
+    cap = app.state.settings.max_upload_bytes
+    backend = StoreBackend(store, worker, max_upload_bytes=cap)
+    viewer = Viewer(backend, robot, host=host, port=port, max_upload_bytes=cap,
+                    origin_policy=app.state.origin_policy).start()
     worker.on_finish = lambda run_id: viewer.refresh()  # the run shows in the viewer's list
     return viewer
 
@@ -182,6 +189,7 @@ def create_app(
     start_method: str = "forkserver",
     plots: bool = True,
     frontend_dir: str | Path | None = FRONTEND_DIR,
+    origin_policy: OriginPolicy | None = None,
 ) -> FastAPI:
     """The seasnake API and dashboard over the data directory ``data_dir`` (created if missing).
 
@@ -189,6 +197,8 @@ def create_app(
     and missions on the first start. max_workers: runs simulated at once (the rest queue).
     max_upload_bytes: terrain upload cap. start_method: 'forkserver' or 'spawn' for the run
     processes. plots: write each run's PNG plots. frontend_dir: the static dashboard (None: none).
+    origin_policy: the Host and Origin checks of the API and the viewer's websocket (None: none;
+    ``seasnake serve`` always gives one).
     """
     data_dir = Path(data_dir).expanduser()
 
@@ -222,6 +232,7 @@ def create_app(
                 app.state.viewer = viewer
                 if viewer is not None:
                     app.state.settings.viewer_port = viewer.port  # the port viser got (port 0: any free one)
+                    app.state.origin_policy = viewer.origin_policy  # with that port
         except BaseException as exc:
             app.state.startup_error = exc
             raise
@@ -246,6 +257,7 @@ def create_app(
     )
     _install_docs(app)
     app.state.startup_error = None
+    app.state.origin_policy = origin_policy
     app.state.settings = Settings(
         data_dir=data_dir,
         max_upload_bytes=int(max_upload_bytes),
@@ -270,4 +282,6 @@ def create_app(
         @app.get("/", include_in_schema=False)
         async def _no_frontend():
             return JSONResponse({"message": f"seasnake API; no dashboard at {frontend_dir}; see /docs"})
+    # added last: the outermost middleware, so a refused request is answered before any other reads it
+    app.add_middleware(OriginGuard, policy=lambda: app.state.origin_policy)
     return app

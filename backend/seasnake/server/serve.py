@@ -1,9 +1,13 @@
 """``seasnake serve``: the dashboard and API (uvicorn) and the 3D viewer (viser) in one process.
 
-Binds loopback (127.0.0.1) unless told otherwise. Both ports are checked before anything
-starts: the API socket is bound here and handed to uvicorn (no window for another program to
-take it), the viewer port is test-bound and released just before viser binds it. A port that
-is taken fails at once with a ServeError naming it.
+Binds loopback (127.0.0.1) unless told otherwise; any other ``--host`` prints a warning on
+stderr that the API has no authentication. The banner names the addresses actually bound.
+Requests are checked by ``origins.OriginPolicy`` (Host and Origin, ``--allow-origin``).
+
+Both ports are checked before anything starts: the API socket is bound here and handed to
+uvicorn (no window for another program to take it), the viewer port is test-bound and
+released just before viser binds it. A port that is taken fails at once with a ServeError
+naming it.
 
 Data directory: ``--data-dir``, else ``$SEASNAKE_DATA_DIR``, else ``$XDG_DATA_HOME/seasnake``,
 else ``~/.local/share/seasnake``.
@@ -15,10 +19,13 @@ import errno
 import os
 import signal
 import socket
+import sys
 import threading
 from pathlib import Path
+from typing import Sequence
 
 from seasnake.errors import SeasnakeError
+from seasnake.server.origins import WILDCARD_HOSTS, OriginPolicy, OriginValueError, is_loopback, normalize_origin
 
 
 
@@ -75,6 +82,31 @@ def _url(host: str, port: int) -> str:
     return f"http://{shown}:{port}/"
 
 
+def banner(address: str, port: int, viewer_port: int | None, data: Path) -> str:
+    """The start-up line: the address actually bound (``address``, from the socket) and, for a
+    wildcard, where a browser can reach it."""
+    viewer = f", 3D viewer {_url(address, viewer_port)}" if viewer_port is not None else ""
+    if address not in WILDCARD_HOSTS:
+        return f"seasnake: dashboard {_url(address, port)} (API docs {_url(address, port)}docs{viewer}); data in {data}"
+    family = "IPv6" if ":" in address else "IPv4"
+    bound = f"{'[::]' if ':' in address else address}:{port}"
+    vbound = f", 3D viewer {'[::]' if ':' in address else address}:{viewer_port}" if viewer_port is not None else ""
+    return (f"seasnake: listening on every {family} interface: dashboard and API {bound}{vbound}; open "
+            f"{_url('127.0.0.1', port)} on this machine, http://{socket.gethostname()}:{port}/ or this machine's "
+            f"address from others (API docs {_url('127.0.0.1', port)}docs); data in {data}")
+
+
+def exposure_warning(host: str, address: str, port: int, viewer_port: int | None) -> str | None:
+    """The stderr warning for a non-loopback bind (None on loopback)."""
+    if is_loopback(address):
+        return None
+    ports = f"ports {port} and {viewer_port}" if viewer_port is not None else f"port {port}"
+    where = "every interface" if address in WILDCARD_HOSTS else address
+    return (f"seasnake serve: WARNING: --host {host} listens on {where}, not only on this machine. The API and the "
+            f"3D viewer have no authentication: anyone who can reach {ports} can read, create, run and delete "
+            "missions, terrains and runs. Use --host 127.0.0.1 unless every machine on this network is trusted.")
+
+
 class _Stopped(Exception):
     """SIGTERM after uvicorn's clean shutdown."""
 
@@ -91,16 +123,22 @@ def serve(
     *,
     max_workers: int = 1,
     log_level: str = "info",
+    allow_origins: Sequence[str] = (),
 ) -> None:
     """Run the server until interrupted (Ctrl-C / SIGTERM: runs in progress are stopped and show
     as interrupted at the next start). viewer_port None: no 3D viewer. data_dir None:
-    :func:`default_data_dir`. Raises ServeError (port taken, data directory in use) before
-    serving anything."""
+    :func:`default_data_dir`. allow_origins: origins besides the server's own whose pages may
+    use the API and the viewer (``--allow-origin``). Raises ServeError (port taken, data
+    directory in use, a bad origin) before serving anything."""
     import uvicorn
 
     from seasnake.server.app import create_app
 
     data = Path(data_dir).expanduser() if data_dir is not None else default_data_dir()
+    try:
+        allow_origins = tuple(normalize_origin(o) for o in allow_origins)
+    except OriginValueError as exc:
+        raise ServeError(str(exc)) from None
     if viewer_port is not None and viewer_port == port and port != 0:
         raise ServeError(f"--port and --viewer-port are both {port}; they need two different ports")
     sock = bind_socket(host, port, "API", "--port")
@@ -109,13 +147,16 @@ def serve(
             probe = bind_socket(host, viewer_port, "viewer", "--viewer-port")
             viewer_port = probe.getsockname()[1]  # port 0: the free port the system gave
             probe.close()
-        port = sock.getsockname()[1]
-        app = create_app(data, viewer_port=viewer_port, viewer_host=host, max_workers=max_workers)
+        address, port = sock.getsockname()[:2]
+        policy = OriginPolicy(host, port, viewer_port, allow_origins, bound_address=address)
+        app = create_app(data, viewer_port=viewer_port, viewer_host=host, max_workers=max_workers,
+                         origin_policy=policy)
         config = uvicorn.Config(app, host=host, port=port, log_level=log_level, lifespan="on")
         server = uvicorn.Server(config)
-        viewer = f", 3D viewer {_url(host, viewer_port)}" if viewer_port is not None else ""
-        print(f"seasnake: dashboard {_url(host, port)} (API docs {_url(host, port)}docs{viewer}); data in {data}",
-              flush=True)
+        warning = exposure_warning(host, address, port, viewer_port)
+        if warning is not None:
+            print(warning, file=sys.stderr, flush=True)
+        print(banner(address, port, viewer_port, data), flush=True)
         # uvicorn shuts down cleanly on SIGINT/SIGTERM, then re-raises the signal to the handler
         # that was installed before it: make SIGTERM end like Ctrl-C (exit 0), not kill us
         main = threading.current_thread() is threading.main_thread()

@@ -12,6 +12,12 @@ Threads: viser's own (event loop, callback pool), one playback thread for all cl
 at ``playback_hz``, <= 30 Hz, and polls live run progress), and one worker that builds the
 terrain ray casters for clicking. ``stop()`` ends all of them.
 
+Guards (issue 11): given an ``origins.OriginPolicy``, every HTTP request and websocket
+handshake to viser passes its Host and Origin checks (a foreign page's handshake is refused
+with 403, a rebound Host with 421; see ``_handshake_hook``), and viser's pages may be framed
+only by this server's dashboard. The upload control keeps the REST upload's cap while the file
+streams in (``_Client._cap_uploads``): an over-size upload is refused before any part is kept.
+
 Layout and labels (the browser tests find these): the control panel is docked right with two
 tabs. Tab "Mission": dropdown "Terrain" (and the markdown "N of M faces shown"), buttons
 "Refresh lists" and "Upload terrain", checkbox "Click adds waypoints", dropdowns "Pattern"
@@ -29,7 +35,10 @@ summary table. A second panel, docked left, holds tab "Plots": cross-track, stan
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import inspect
 import logging
+import math
 import socket
 import threading
 import time
@@ -41,10 +50,12 @@ import numpy as np
 import trimesh
 import viser
 import viser.uplot as uplot
+from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
 from seasnake.errors import SeasnakeError
 from seasnake.robot.model import RobotModel
 from seasnake.server import scene as S
+from seasnake.server.origins import OriginPolicy, parse_host
 from seasnake.world.coverage import CameraModel
 from seasnake.world.raycast import RayCaster
 
@@ -59,6 +70,8 @@ NO_TERRAIN = "(no terrain)"
 NO_RUN = "(no runs)"
 CHOOSE_RUN = "(choose a run)"
 MAX_PLAYBACK_HZ = 30.0
+MAX_UPLOAD_BYTES = 256 * 2**20  # the REST terrain upload's default cap (store.MAX_TERRAIN_BYTES)
+MIN_UPLOAD_PART_BYTES = 4096  # viser's browser client sends 512 KiB parts; far smaller ones are refused
 
 
 class ViewerError(SeasnakeError, RuntimeError):
@@ -242,6 +255,66 @@ class _Terrain:
         return position, look
 
 
+# ------------------------------------------------------------------------------ guards
+
+
+def upload_problem(filename: str, size: Any, parts: Any, cap: int, *, in_flight: int = 0) -> str | None:
+    """Why an upload of ``size`` bytes in ``parts`` parts (None: not known) is refused under
+    ``cap`` with ``in_flight`` bytes of other uploads still arriving; None when it may go on."""
+    if not isinstance(size, int) or size < 0 or (parts is not None and (not isinstance(parts, int) or parts < 0)):
+        return f"{filename!r}: the upload announced no valid size ({size!r} bytes in {parts!r} parts)"
+    if size > cap:
+        return (f"{filename!r} is {size} bytes ({size / 2**20:.1f} MiB), over the terrain upload cap of {cap} bytes "
+                f"({cap / 2**20:.1f} MiB)")
+    if in_flight and in_flight + size > cap:
+        return f"{filename!r}: another upload is still arriving; wait for it to finish"
+    if parts is not None and parts > max(1, math.ceil(size / MIN_UPLOAD_PART_BYTES)):
+        return f"{filename!r}: {parts} parts for {size} bytes, more than an upload of that size is sent in"
+    return None
+
+
+def _header(headers, name: str) -> str | None:
+    """One header of a websockets request; repeated values joined (so they fail the checks)."""
+    values = headers.get_all(name)
+    return ", ".join(values) if values else None
+
+
+_HOOK_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _handshake_hook(process_request):
+    """While viser starts inside this block, the websockets server it builds runs
+    ``process_request(connection, request, inner)`` on every request, ``inner`` being viser's
+    own (which serves its static files). viser 1.1 has no option for this: its
+    ``infra.WebsockServer`` calls ``websockets.asyncio.server.serve(handler, host, port,
+    process_request=viser_http_server, ...)`` on its own thread before ``ViserServer()``
+    returns, so ``serve`` is wrapped for that call only (a lock keeps two viewers from starting
+    at once). Yields a list that holds True once the hook is in; the caller refuses to run
+    without it."""
+    import websockets.asyncio.server as ws_server
+
+    hooked: list[bool] = []
+    with _HOOK_LOCK:
+        original = ws_server.serve
+
+        def serve(*args, **kwargs):
+            inner = kwargs.pop("process_request", None)
+
+            async def checked(connection, request):
+                response = process_request(connection, request, inner)
+                return await response if inspect.isawaitable(response) else response
+
+            hooked.append(True)
+            return original(*args, process_request=checked, **kwargs)
+
+        ws_server.serve = serve
+        try:
+            yield hooked
+        finally:
+            ws_server.serve = original
+
+
 # ------------------------------------------------------------------------------ viewer
 
 
@@ -264,6 +337,9 @@ class Viewer:
         baked_terrain_shading: draw the terrain unlit with Lambert shading baked into its
             colours (3x the frame rate of lit terrain in headless Chromium's software GL);
             False lights it with the scene's lights.
+        max_upload_bytes: cap of the upload control (the server passes the REST upload's).
+        origin_policy: Host and Origin checks of viser's HTTP requests and websocket
+            handshakes (None: none; ``seasnake serve`` always gives one).
     """
 
     def __init__(
@@ -280,6 +356,8 @@ class Viewer:
         frustum_depth_m: float | None = None,
         shadows: bool = False,
         baked_terrain_shading: bool = True,
+        max_upload_bytes: int = MAX_UPLOAD_BYTES,
+        origin_policy: OriginPolicy | None = None,
     ):
         if not 0 < playback_hz <= MAX_PLAYBACK_HZ:
             raise ViewerError(f"playback_hz: must be in (0, {MAX_PLAYBACK_HZ}], got {playback_hz}")
@@ -294,6 +372,8 @@ class Viewer:
         self.frustum_depth_m = float(frustum_depth_m or self.camera.max_range_m)
         self.shadows = bool(shadows)
         self.baked_terrain_shading = bool(baked_terrain_shading)
+        self.max_upload_bytes = int(max_upload_bytes)
+        self.origin_policy = origin_policy
         t_max = max(t.max_thrust_n for t in robot.spec.thrusters)
         self.arrow_m_per_n = 0.8 / t_max  # full thrust draws a 0.8 m arrow
         self.server: viser.ViserServer | None = None
@@ -326,11 +406,21 @@ class Viewer:
                     s.bind((self.host, self._port))
                 except OSError as exc:
                     raise ViewerError(f"viewer: cannot listen on {self.host}:{self._port} ({exc.strerror}); pick another --viewer-port") from None
-        server = viser.ViserServer(host=self.host, port=self._port, label="seasnake", verbose=False)
+        if self.origin_policy is None:
+            server = viser.ViserServer(host=self.host, port=self._port, label="seasnake", verbose=False)
+        else:
+            with _handshake_hook(self._process_request) as hooked:
+                server = viser.ViserServer(host=self.host, port=self._port, label="seasnake", verbose=False)
+            if not hooked:  # fail closed: no viewer rather than one any web page can drive
+                server.stop()
+                raise ViewerError("viewer: could not install the websocket Origin check (viser no longer serves "
+                                  "through websockets.asyncio.server.serve); not starting an unguarded viewer")
         if self._port != 0 and server.get_port() != self._port:
             server.stop()
             raise ViewerError(f"viewer: port {self._port} on {self.host} was taken while starting")
         self.server = server
+        if self.origin_policy is not None:
+            self.origin_policy = self.origin_policy.with_viewer_port(self.port)  # port 0: the one viser got
         self._stop.clear()
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="seasnake-picker")
         server.scene.set_up_direction("+z")
@@ -341,6 +431,31 @@ class Viewer:
         self._thread = threading.Thread(target=self._loop, name="seasnake-playback", daemon=True)
         self._thread.start()
         return self
+
+    def _process_request(self, connection, request, inner):
+        """``process_request`` of viser's websockets server: every HTTP request and websocket
+        handshake passes ``origin_policy.check`` (refused: 421 for the Host, 403 for the Origin,
+        with the reason as text), then viser's own (``inner``: its static files); its pages may
+        be framed only by the dashboard (CSP ``frame-ancestors``)."""
+        h = request.headers
+        host, origin = _header(h, "Host"), _header(h, "Origin")
+        refusal = self.origin_policy.check(port=self.port, method="GET", path=request.path, host=host, origin=origin,
+                                           fetch_site=_header(h, "Sec-Fetch-Site"))
+        what = "websocket handshake" if _header(h, "Upgrade") else f"GET {request.path[:100]}"
+        if refusal is not None:
+            log.warning("viewer: refused %s: %s", what, refusal.message)
+            return connection.respond(refusal.status, f"seasnake viewer: {refusal.message}\n")
+        response = inner(connection, request) if inner is not None else None
+        if response is not None and not inspect.isawaitable(response):
+            response.headers["Content-Security-Policy"] = f"frame-ancestors {self._frame_ancestors(host)}"
+        return response
+
+    def _frame_ancestors(self, host: str | None) -> str:
+        """'self', the dashboard on the name this page was reached by, the allowed origins."""
+        p = self.origin_policy
+        name = (parse_host(host or "") or ("127.0.0.1", None))[0]
+        dashboard = [] if ":" in name else [f"http://{name}:{p.api_port}"]  # CSP has no IPv6 literals
+        return " ".join(["'self'", *dashboard, *p.allow_origins])
 
     def stop(self) -> None:
         """Stop the playback thread, the picker worker and the viser server."""
@@ -551,6 +666,7 @@ class _Client:
         self.g_terrain.on_update(self._guard(lambda e: self.select_terrain(self.terrain_options.get(e.target.value))))
         self.g_refresh.on_click(lambda e: self.refresh_lists())
         self.g_upload.on_upload(self._on_upload)
+        self._cap_uploads()
         self.g_pattern.on_update(lambda e: self._redraw_waypoints())
         self.g_selected.on_update(self._guard(lambda e: self._redraw_waypoints()))
         self.g_edit.on_click(lambda e: self._edit(e.target.value))
@@ -663,8 +779,59 @@ class _Client:
                 cam.look_at = S.ned_to_viewer(look)
             self._show_heat()
 
+    def _cap_uploads(self) -> None:
+        """Keep this client's uploads under ``Viewer.max_upload_bytes`` while they stream in.
+        viser 1.1 keeps every part of an upload in memory until the last one arrives, with no cap
+        of its own, so its two transfer handlers on this client's connection are wrapped: a
+        start over the cap (:func:`upload_problem`) is refused before any part is kept, and a
+        part past the announced size ends the transfer; the reason goes to the status line and
+        a notification. Without the wrap (viser changed) the control is disabled."""
+        gui = self.client.gui
+        try:
+            iface, states = gui._websock_interface, gui._current_file_upload_states
+            start, part = gui._handle_file_transfer_start, gui._handle_file_transfer_part
+            iface.unregister_handler(FileTransferStartUpload, start)
+            iface.unregister_handler(FileTransferPart, part)
+        except (AttributeError, AssertionError, ValueError, KeyError):
+            log.error("viewer: cannot cap uploads in this viser version; the upload control is off")
+            self.g_upload.disabled = True
+            self.g_upload.hint = "uploads are off in this viewer; use the dashboard's upload"
+            return
+        cap = self.v.max_upload_bytes
+
+        def on_start(client_id, msg):
+            problem = upload_problem(msg.filename, msg.size_bytes, msg.part_count, cap,
+                                     in_flight=sum(s["total_bytes"] for s in states.values()))
+            if problem is None:
+                return start(client_id, msg)
+            # the browser keeps the button disabled until the transfer is acknowledged in full
+            size = msg.size_bytes if isinstance(msg.size_bytes, int) and msg.size_bytes >= 0 else 0
+            iface.queue_message(FileTransferPartAck(source_component_uuid=msg.source_component_uuid,
+                                                    transfer_uuid=msg.transfer_uuid, transferred_bytes=size,
+                                                    total_bytes=size))
+            self._refuse_upload(problem)
+
+        def on_part(client_id, msg):
+            st = states.get(msg.transfer_uuid)
+            if st is not None and st["transferred_bytes"] + len(msg.content) > st["total_bytes"]:
+                states.pop(msg.transfer_uuid, None)
+                return self._refuse_upload(f"{st['filename']!r}: more bytes arrived than the {st['total_bytes']} announced")
+            return part(client_id, msg)
+
+        iface.register_handler(FileTransferStartUpload, on_start)
+        iface.register_handler(FileTransferPart, on_part)
+
+    def _refuse_upload(self, problem: str) -> None:
+        log.warning("viewer: upload refused: %s", problem)
+        self._say(f"**Upload refused:** {problem}")
+        self.client.add_notification("Upload refused", problem, color="red")
+
     def _on_upload(self, event) -> None:
         f = event.target.value
+        problem = upload_problem(f.name, len(f.content), None, self.v.max_upload_bytes)
+        if problem is not None:
+            self._refuse_upload(problem)
+            return
         try:
             tid = self.v.backend.upload_terrain(f.name, f.content)
         except ValueError as exc:
