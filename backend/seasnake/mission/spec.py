@@ -5,12 +5,20 @@ default; unknown keys are errors. ``load_mission`` turns any problem into a ``Mi
 whose message names the field path and the bad value (``segments.1.standoff_m: ...``).
 Frames: positions in NED metres relative to the terrain's local origin; angles in degrees at
 this edge (converted to radians inside the core).
+
+Reading cannot blow up (issue 11): YAML is read by one loader (``safe_yaml``, used by the CLI
+and the server alike) that counts composed nodes with aliases counted as expanded and refuses a
+document past ``MAX_NODES``; documents (YAML and JSON) nest at most ``MAX_DEPTH`` deep; integer
+literals have at most ``MAX_INT_DIGITS`` characters; a ``MissionError`` shows at most
+``MAX_PROBLEMS`` problems with their values cut short, so its message stays a few KB whatever
+the input.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import reprlib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -21,17 +29,52 @@ from seasnake.errors import SeasnakeError
 
 MISSION_VERSION = 1
 
+MAX_NODES = 100_000
+"""Nodes (mappings, sequences, scalars) a mission document may hold, YAML aliases counted as
+expanded: a few KB of nested aliases (a "billion laughs") would otherwise expand to millions."""
+MAX_DEPTH = 32
+"""Nesting depth of a mission document (a mission needs 6: segments, a segment, its points, a
+point); deeper ones are refused before a parser or validator recurses that far."""
+MAX_INT_DIGITS = 32
+"""Characters of an integer literal (sign, digits, underscores); Python refuses to convert
+decimal strings past 4300 digits, and no mission field needs more than a 64-bit seed."""
+MAX_PROBLEMS = 10
+"""Problems a MissionError keeps and shows; the rest are counted."""
+
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
 
 
-class MissionError(SeasnakeError, ValueError):
-    """A mission file is invalid; ``problems`` lists (field path, message, bad value)."""
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxdict = 2, 6, 6, 6
+_SHORT.maxstring, _SHORT.maxother, _SHORT.maxlong = 80, 80, 40
 
-    def __init__(self, source: str, problems: list[tuple[str, str, Any]]):
+
+def short_repr(value: Any) -> str:
+    """``repr`` cut to about 80 characters, nested containers elided (a bad value echoed in an
+    error message never makes the message large)."""
+    try:
+        return _SHORT.repr(value)
+    except Exception:  # e.g. an int past Python's int-to-str digit limit
+        return f"<{type(value).__name__}>"
+
+
+def cut(text: str, n: int) -> str:
+    """``text`` of at most ``n`` characters (an ellipsis marks a cut)."""
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+class MissionError(SeasnakeError, ValueError):
+    """A mission file is invalid; ``problems`` lists (field path, message, bad value), at most
+    MAX_PROBLEMS of them; ``n_problems`` counts them all."""
+
+    def __init__(self, source: str, problems: list[tuple[str, str, Any]], n_problems: int | None = None):
         self.source = source
-        self.problems = problems
-        lines = [f"{path or '<root>'}: {msg} (got {value!r})" for path, msg, value in problems]
+        self.n_problems = max(len(problems), n_problems or 0)
+        self.problems = [(cut(str(path), 200), cut(str(msg), 300), value) for path, msg, value in problems[:MAX_PROBLEMS]]
+        lines = [cut(f"{path or '<root>'}: {msg} (got {short_repr(value)})", 200) for path, msg, value in self.problems]
+        if self.n_problems > MAX_PROBLEMS:
+            lines.append(f"... and {self.n_problems - MAX_PROBLEMS} more problems")
         super().__init__(f"{source}: invalid mission\n  " + "\n  ".join(lines))
 
 
@@ -185,27 +228,157 @@ class MissionSpec(_Model):
 
 def _problems(exc: ValidationError) -> list[tuple[str, str, Any]]:
     out = []
-    for e in exc.errors():
-        path = ".".join(str(p) for p in e["loc"])
+    for e in exc.errors(include_url=False)[:MAX_PROBLEMS]:
+        path = ".".join(cut(str(p), 60) for p in e["loc"])
         out.append((path, e["msg"], e.get("input")))
     return out
+
+
+class _Refused(yaml.YAMLError):
+    """A document over one of the budgets (``problem``, at ``mark``)."""
+
+    def __init__(self, problem: str, mark=None):
+        self.problem, self.mark = problem, mark
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        super().__init__(problem + where)
+
+
+class SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with budgets: at most MAX_NODES composed nodes, an alias counting as
+    the whole node it names (so nested aliases are charged as expanded, and a billion-laughs
+    document is refused after composing a few hundred real nodes); at most MAX_DEPTH nested
+    collections (the composer recurses per level); integer literals of at most MAX_INT_DIGITS
+    characters; no alias of a node that contains it (a cycle no JSON document can hold)."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._nodes = 0
+        self._depth = 0
+        self._sizes: dict[int, int] = {}  # id(node) -> nodes it stands for, aliases expanded
+
+    def _charge(self, n: int, mark) -> None:
+        self._nodes += n
+        if self._nodes > MAX_NODES:
+            raise _Refused(f"the document expands to more than {MAX_NODES} nodes (YAML aliases counted as "
+                           "expanded); refused as an alias bomb or an oversized mission", mark)
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            node = self.anchors.get(event.anchor)
+            if node is not None:  # an unknown alias: the composer's own error below
+                size = self._sizes.get(id(node))
+                if size is None:
+                    raise _Refused(f"alias *{cut(str(event.anchor), 40)} refers to a node that contains it "
+                                   "(a recursive document)", event.start_mark)
+                self._charge(size, event.start_mark)
+            return super().compose_node(parent, index)
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise _Refused(f"the document nests deeper than {MAX_DEPTH} levels", event.start_mark)
+        start = self._nodes
+        self._charge(1, event.start_mark)
+        node = super().compose_node(parent, index)
+        self._depth -= 1
+        self._sizes[id(node)] = self._nodes - start
+        return node
+
+    def fetch_flow_collection_start(self, TokenClass):
+        # the scanner looks ahead for a simple key at every open flow level: quadratic in the
+        # depth (0.2 s of held CPU for 1000 '['), so the depth is refused here already
+        if self.flow_level >= MAX_DEPTH:
+            raise _Refused(f"the document nests deeper than {MAX_DEPTH} levels", self.get_mark())
+        super().fetch_flow_collection_start(TokenClass)
+
+    def construct_yaml_int(self, node):
+        if len(node.value) > MAX_INT_DIGITS:
+            raise _Refused(f"an integer of {len(node.value)} characters (at most {MAX_INT_DIGITS})", node.start_mark)
+        return super().construct_yaml_int(node)
+
+
+SafeLoader.add_constructor("tag:yaml.org,2002:int", SafeLoader.construct_yaml_int)
+
+
+def safe_yaml(content: str, source: str = "<text>") -> Any:
+    """The document in ``content`` (YAML, or JSON, which is YAML) read by ``SafeLoader``; any
+    problem is a MissionError at path ``<yaml>`` whose message names it and where it is."""
+    loader = None
+    try:
+        loader = SafeLoader(content)  # checks the characters at once
+        return loader.get_single_data()
+    except _Refused as exc:
+        raise MissionError(source, [("<yaml>", str(exc), None)]) from None
+    except yaml.YAMLError as exc:
+        raise MissionError(source, [("<yaml>", f"not valid YAML/JSON: {exc}", None)]) from None
+    except (ValueError, TypeError, OverflowError) as exc:  # e.g. a timestamp 2001-13-45
+        raise MissionError(source, [("<yaml>", f"not valid YAML/JSON: {exc}", None)]) from None
+    except RecursionError:
+        raise MissionError(source, [("<yaml>", f"the document nests too deeply (at most {MAX_DEPTH} levels)", None)]) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+def _json_int(text: str) -> int:
+    if len(text) > MAX_INT_DIGITS:
+        raise _Refused(f"an integer of {len(text)} characters (at most {MAX_INT_DIGITS})")
+    return int(text)
+
+
+def load_json(content: bytes | str, source: str = "<body>") -> Any:
+    """A JSON document (bytes: UTF-8, -16 or -32) with the YAML reader's limits on depth and
+    integer size; any problem is a MissionError at path ``<json>``."""
+    try:
+        data = json.loads(content, parse_int=_json_int)
+    except _Refused as exc:
+        raise MissionError(source, [("<json>", str(exc), None)]) from None
+    except RecursionError:
+        raise MissionError(source, [("<json>", f"the document nests too deeply (at most {MAX_DEPTH} levels)", None)]) from None
+    except UnicodeDecodeError as exc:
+        raise MissionError(source, [("<json>", f"not UTF-8 text: {exc.reason} at byte {exc.start}", None)]) from None
+    except json.JSONDecodeError as exc:
+        raise MissionError(source, [("<json>", f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})", None)]) from None
+    except ValueError as exc:
+        raise MissionError(source, [("<json>", f"not valid JSON: {exc}", None)]) from None
+    check_size(data, source)
+    return data
+
+
+def check_size(data: Any, source: str = "<memory>") -> None:
+    """MissionError unless ``data`` holds at most MAX_NODES values nested at most MAX_DEPTH deep
+    (shared values counted each time they occur, as validation visits them)."""
+    containers = (dict, list, tuple)
+    if not isinstance(data, containers):
+        return
+    stack, nodes = [(data, 1)], 1
+    while stack:
+        v, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise MissionError(source, [("", f"the document nests deeper than {MAX_DEPTH} levels", None)])
+        children = v.values() if isinstance(v, dict) else v
+        nodes += len(children)
+        if nodes > MAX_NODES:
+            raise MissionError(source, [("", f"the document holds more than {MAX_NODES} values", None)])
+        stack.extend((x, depth + 1) for x in children if isinstance(x, containers))
 
 
 def parse_mission(data: Any, source: str = "<memory>") -> MissionSpec:
     """Validate an already-parsed document (dict) into a MissionSpec."""
     if not isinstance(data, dict):
         raise MissionError(source, [("", "a mission must be a mapping (YAML/JSON object)", type(data).__name__)])
+    check_size(data, source)
     version = data.get("version")
     if version != MISSION_VERSION:
         raise MissionError(source, [("version", f"this seasnake reads mission version {MISSION_VERSION}", version)])
     try:
         return MissionSpec.model_validate(data)
     except ValidationError as exc:
-        raise MissionError(source, _problems(exc)) from None
+        raise MissionError(source, _problems(exc), exc.error_count()) from None
 
 
 def load_mission(path_or_text: str | Path, *, text: bool = False) -> MissionSpec:
-    """Read a YAML or JSON mission (JSON is YAML); ``text=True`` takes the content itself."""
+    """Read a YAML or JSON mission (JSON is YAML) with ``safe_yaml``; ``text=True`` takes the
+    content itself."""
     if text:
         content, source = str(path_or_text), "<text>"
     else:
@@ -214,12 +387,10 @@ def load_mission(path_or_text: str | Path, *, text: bool = False) -> MissionSpec
             content = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise MissionError(str(p), [("<file>", f"cannot read: {exc.strerror}", str(p))]) from exc
+        except UnicodeDecodeError as exc:
+            raise MissionError(str(p), [("<file>", f"not UTF-8 text: {exc.reason} at byte {exc.start}", str(p))]) from None
         source = str(p)
-    try:
-        data = yaml.safe_load(content)
-    except yaml.YAMLError as exc:
-        raise MissionError(source, [("<yaml>", f"not valid YAML/JSON: {exc}", None)]) from None
-    return parse_mission(data, source)
+    return parse_mission(safe_yaml(content, source), source)
 
 
 def dump_mission(spec: MissionSpec, fmt: Literal["yaml", "json"] = "yaml") -> str:

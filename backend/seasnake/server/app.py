@@ -11,13 +11,17 @@ Built by ``seasnake serve`` (``origin_policy`` given), every request passes
 ``Origin`` (or, without one, ``Sec-Fetch-Site: cross-site``) 403, before anything is read.
 
 Errors are JSON ``{"detail": {"message", "problems": [{"path", "message", "value"}], "error"}}``
-with 400 (bad input: mission field, terrain check), 404, 409 (conflict), 413 (too large),
-415 (content type), 422 (request shape).
+with 400 (bad input: mission field, terrain check), 404, 405, 409 (conflict), 413 (too large),
+415 (content type), 422 (request shape), each documented on every operation of the OpenAPI
+schema; bodies are cut to a few KB (``deps.detail``) and never hold a traceback or a server path.
+Every request body is capped as it streams in (``BodyLimit``); mission bodies are parsed in the
+threadpool (``routers.missions``), so /api/health answers while a bad one is refused.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -30,12 +34,12 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import seasnake
 from seasnake.errors import SeasnakeError
-from seasnake.mission.spec import MissionError
+from seasnake.mission.spec import MissionError, cut
 from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
 from seasnake.server.origins import OriginGuard, OriginPolicy
 from seasnake.server.robots import RobotService
 from seasnake.server.routers import health, missions, robots, runs, terrains
-from seasnake.server.routers.deps import Settings, detail
+from seasnake.server.routers.deps import ERROR_RESPONSES, MAX_PROBLEMS, Settings, detail
 from seasnake.server.worker import RunWorker
 from seasnake.world.terrain import TerrainError
 
@@ -49,24 +53,30 @@ _MULTIPART_OVERHEAD = 64 * 1024  # form fields and part headers besides the file
 
 
 class BodyLimit:
-    """ASGI middleware: a terrain upload whose body is over the cap is answered 413 before it is
-    read (Content-Length), or as soon as the count passes the cap (chunked bodies), so an
-    oversized upload never reaches the disk."""
+    """ASGI middleware: a terrain upload (POST ``path``) whose body is over ``limit`` is answered
+    413 before it is read (Content-Length), or as soon as the count passes the cap (chunked
+    bodies), so an oversized upload never reaches the disk; every other request body (missions,
+    runs) the same way at ``other_limit`` (None: uncapped), so a mission body is never read
+    whole before its cap is checked."""
 
     class _Over(BaseException):
         """Past the cap. A BaseException, so the body parser's ``except Exception`` (which
         would answer 400 "error parsing the body") lets it through to this middleware."""
 
-    def __init__(self, app, *, path: str, limit: int):
-        self.app, self.path, self.limit = app, path, limit
+    def __init__(self, app, *, path: str, limit: int, other_limit: int | None = None):
+        self.app, self.path, self.limit, self.other_limit = app, path, limit, other_limit
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] != "http" or scope["method"] != "POST" or scope["path"].rstrip("/") != self.path:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        upload = scope["method"] == "POST" and scope["path"].rstrip("/") == self.path
+        limit = self.limit if upload else self.other_limit
+        if limit is None:
             return await self.app(scope, receive, send)
         headers = dict(scope.get("headers") or [])
         cl = headers.get(b"content-length")
-        if cl is not None and cl.isdigit() and int(cl) > self.limit:
-            return await self._reply(send, int(cl))
+        if cl is not None and cl.isdigit() and int(cl) > limit:
+            return await self._reply(send, int(cl), upload)
         seen = 0
         started = False
 
@@ -75,7 +85,7 @@ class BodyLimit:
             msg = await receive()
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
-                if seen > self.limit:
+                if seen > limit:
                     raise BodyLimit._Over()
             return msg
 
@@ -89,16 +99,20 @@ class BodyLimit:
             await self.app(scope, counted, tracked_send)
         except BodyLimit._Over:
             if not started:
-                await self._reply(send, seen)
+                await self._reply(send, seen, upload, streamed=True)
 
-    async def _reply(self, send, size: int):
-        cap = self.limit - _MULTIPART_OVERHEAD
-        body = JSONResponse(
-            status_code=413,
-            content={"detail": detail(
-                f"upload: the request body ({size} bytes) is over the terrain upload cap of {cap} bytes "
-                f"({cap / 2**20:.1f} MiB)", [("file", "over the upload cap", size)], "TooLargeError")},
-        )
+    async def _reply(self, send, size: int, upload: bool = True, streamed: bool = False):
+        if upload:
+            cap = self.limit - _MULTIPART_OVERHEAD
+            d = detail(f"upload: the request body ({size} bytes) is over the terrain upload cap of {cap} bytes "
+                       f"({cap / 2**20:.1f} MiB)", [("file", "over the upload cap", size)], "TooLargeError")
+        else:
+            cap = self.other_limit
+            d = detail(f"body: the request body ({'at least ' if streamed else ''}{size} bytes) is over the cap of "
+                       f"{cap} bytes ({cap / 2**20:.1f} MiB) for a mission document or another API request",
+                       [("body", "over the request body cap", size)], "TooLargeError")
+        # Connection: close, so the server stops reading the rest (else uvicorn drains it)
+        body = JSONResponse(status_code=413, content={"detail": d}, headers={"connection": "close"})
         await send({"type": "http.response.start", "status": 413, "headers": body.raw_headers})
         await send({"type": "http.response.body", "body": body.body})
 
@@ -110,7 +124,12 @@ def _error_response(status: int, exc: Exception, problems: list[tuple[str, str, 
 def _install_handlers(app: FastAPI) -> None:
     @app.exception_handler(MissionError)
     async def _mission(request: Request, exc: MissionError):
-        return _error_response(400, exc, exc.problems)
+        resp = _error_response(400, exc, exc.problems)
+        if exc.n_problems > len(exc.problems):  # MissionError keeps the first few, counts the rest
+            d = detail(str(exc), exc.problems, type(exc).__name__)
+            d["more_problems"] = exc.n_problems - len(exc.problems)
+            resp = JSONResponse(status_code=400, content={"detail": d})
+        return resp
 
     @app.exception_handler(TerrainError)
     async def _terrain(request: Request, exc: TerrainError):
@@ -134,14 +153,55 @@ def _install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _request(request: Request, exc: RequestValidationError):
-        problems = [(".".join(str(p) for p in e.get("loc", ())), e.get("msg", ""), e.get("input")) for e in exc.errors()]
+        errors = exc.errors()
+        problems = [(".".join(cut(str(p), 60) for p in e.get("loc", ())), e.get("msg", ""), e.get("input"))
+                    for e in errors[:MAX_PROBLEMS]]
         msg = "invalid request: " + "; ".join(f"{p}: {m}" for p, m, _ in problems)
-        return JSONResponse(status_code=422, content={"detail": detail(msg, problems, "RequestValidationError")})
+        if len(errors) > MAX_PROBLEMS:
+            msg += f"; and {len(errors) - MAX_PROBLEMS} more"
+        d = detail(msg, problems, "RequestValidationError")
+        if len(errors) > MAX_PROBLEMS:
+            d["more_problems"] = len(errors) - MAX_PROBLEMS
+        return JSONResponse(status_code=422, content={"detail": d})
+
+    @app.exception_handler(RecursionError)
+    async def _recursion(request: Request, exc: RecursionError):
+        return JSONResponse(status_code=400, content={"detail": detail(
+            "the request nests too deeply", [("body", "nested too deeply", None)], "RecursionError")})
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception):
+        # a bug: logged with its traceback (uvicorn), answered without one and without paths
+        log.error("%s %s: unhandled %s", request.method, request.url.path, type(exc).__name__)
+        return JSONResponse(status_code=500, content={"detail": detail(
+            "internal error: seasnake hit a bug handling this request; its log has the details", [],
+            "InternalError")})
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         d = exc.detail if isinstance(exc.detail, dict) else detail(str(exc.detail))
         return JSONResponse(status_code=exc.status_code, content={"detail": d}, headers=getattr(exc, "headers", None))
+
+
+_HTTP_METHODS = {"get", "put", "post", "delete", "patch", "head", "options"}
+
+
+def _methods_for(app: FastAPI, path: str) -> list[str]:
+    """The methods the OpenAPI schema lists for ``path`` (for a 405's Allow; empty: no such
+    path). The path templates are compiled once."""
+    table = getattr(app.state, "route_methods", None)
+    if table is None:
+        table = []
+        for template, ops in app.openapi().get("paths", {}).items():
+            rx = re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$")
+            methods = {m.upper() for m in ops if m in _HTTP_METHODS}
+            table.append((rx, methods | ({"HEAD"} if "GET" in methods else set())))
+        app.state.route_methods = table
+    allowed: set[str] = set()
+    for rx, methods in table:
+        if rx.match(path):
+            allowed |= methods
+    return sorted(allowed)
 
 
 def _start_viewer(app: FastAPI, store: Store, worker: RunWorker, host: str, port: int):
@@ -267,15 +327,21 @@ def create_app(
     app.state.robots = RobotService()  # bundled robots, flight envelopes cached in memory
     _install_handlers(app)
     for r in (health.router, terrains.router, missions.router, runs.router, robots.router):
-        app.include_router(r)
+        app.include_router(r, responses=ERROR_RESPONSES)
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
     async def _no_route(path: str, request: Request):
         if path.endswith("/") and path.strip("/"):  # /api/terrains/ -> /api/terrains
             return RedirectResponse(request.url.replace(path=f"/api/{path.rstrip('/')}"), status_code=307)
+        allowed = _methods_for(app, f"/api/{path}")
+        if allowed:
+            return JSONResponse(status_code=405, headers={"Allow": ", ".join(allowed)}, content={"detail": detail(
+                f"{request.method} is not allowed on /api/{path}; allowed: {', '.join(allowed)}",
+                [("method", "not allowed", request.method)])})
         return JSONResponse(status_code=404, content={"detail": detail(f"no API route /api/{path}", [("path", "unknown", f"/api/{path}")])})
 
-    app.add_middleware(BodyLimit, path=UPLOAD_PATH, limit=int(max_upload_bytes) + _MULTIPART_OVERHEAD)
+    app.add_middleware(BodyLimit, path=UPLOAD_PATH, limit=int(max_upload_bytes) + _MULTIPART_OVERHEAD,
+                       other_limit=MAX_MISSION_BYTES)
     if frontend_dir is not None and Path(frontend_dir).is_dir():
         app.mount("/", StaticFiles(directory=Path(frontend_dir), html=True), name="frontend")
     else:

@@ -53,7 +53,9 @@ def bind_socket(host: str, port: int, what: str, option: str) -> socket.socket:
     SO_REUSEADDR as uvicorn and viser set it: a port in TIME_WAIT is free, a listening one is not."""
     if not isinstance(port, int) or not 0 <= port <= 65535:
         raise ServeError(f"{option} must be a port number 0-65535, got {port!r}")
-    sock = socket.socket(_family(host), socket.SOCK_STREAM)
+    # IPPROTO_TCP named: asyncio sets TCP_NODELAY only on sockets that say so; without it Nagle
+    # holds a keep-alive response's body behind its headers for the client's delayed ACK (40 ms)
+    sock = socket.socket(_family(host), socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind((host, port))

@@ -360,7 +360,7 @@ def _precheck_glb(data: bytes, name: str, cap: int) -> None:
         )
     try:
         gltf = json.loads(data[20 : 20 + json_len])
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested past the parser's depth
         raise TerrainError("header", f"GLB JSON chunk unreadable ({exc})", name)
     bin_len = 0
     at = 20 + json_len

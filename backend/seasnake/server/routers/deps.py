@@ -7,6 +7,7 @@ one error shape of the API::
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from dataclasses import dataclass
@@ -14,7 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import HTTPException, Request
+from pydantic import BaseModel, Field
 
+from seasnake.mission.spec import cut, short_repr
 from seasnake.mission.store import Store
 from seasnake.server.worker import RunWorker
 
@@ -61,27 +64,80 @@ def notify_viewer(request: Request) -> None:
             logging.getLogger("seasnake.server").exception("viewer refresh")
 
 
+MAX_PROBLEMS = 10
+"""Problems an error body lists; with the cuts below a body stays under about 7 KB whatever the
+input (a message of 2500 characters, problems of 120 + 200 + about 300)."""
+
+
 def json_value(v: Any, depth: int = 0) -> Any:
-    """A bad value as JSON: numbers (NaN/inf as strings, JSON has none), strings, short lists
-    and dicts of those; anything else as its repr (cut at 200 characters)."""
-    if v is None or isinstance(v, (bool, int, str)):
-        return v if not isinstance(v, str) or len(v) <= 500 else v[:500] + "..."
+    """A bad value as JSON, kept short: numbers (NaN/inf as strings, JSON has none), strings cut
+    at 200 characters, lists and dicts of those while their JSON stays under 300 characters;
+    anything else (or anything longer) as its repr cut to about 80 characters."""
+    if v is None or isinstance(v, bool):
+        return v
+    if isinstance(v, int):
+        return v if v.bit_length() <= 64 else short_repr(v)
+    if isinstance(v, str):
+        return cut(v, 200)
     if isinstance(v, float):
         return v if math.isfinite(v) else repr(v).replace("nan", "NaN").replace("inf", "Infinity")
-    if depth < 4 and isinstance(v, (list, tuple)) and len(v) <= 50:
-        return [json_value(x, depth + 1) for x in v]
-    if depth < 4 and isinstance(v, dict) and len(v) <= 50:
-        return {str(k): json_value(x, depth + 1) for k, x in v.items()}
-    r = repr(v)
-    return r if len(r) <= 200 else r[:200] + "..."
+    if depth < 2 and isinstance(v, (list, tuple, dict)) and len(v) <= 10:
+        out = ({cut(str(k), 60): json_value(x, depth + 1) for k, x in v.items()} if isinstance(v, dict)
+               else [json_value(x, depth + 1) for x in v])
+        if depth > 0 or len(json.dumps(out)) <= 300:
+            return out
+    return short_repr(v)
 
 
 def detail(message: str, problems: list[tuple[str, str, Any]] | None = None, error: str | None = None) -> dict:
-    d: dict[str, Any] = {"message": message}
-    d["problems"] = [{"path": p, "message": m, "value": json_value(v)} for p, m, v in (problems or [])]
+    """The API's error body: the message cut at 2500 characters, at most MAX_PROBLEMS problems
+    (``more_problems`` counts the rest) with path and message cut short and values by
+    ``json_value``."""
+    problems = list(problems or [])
+    d: dict[str, Any] = {"message": cut(str(message), 2500)}
+    d["problems"] = [{"path": cut(str(p), 120), "message": cut(str(m), 200), "value": json_value(v)}
+                     for p, m, v in problems[:MAX_PROBLEMS]]
+    if len(problems) > MAX_PROBLEMS:
+        d["more_problems"] = len(problems) - MAX_PROBLEMS
     if error is not None:
         d["error"] = error
     return d
+
+
+class Problem(BaseModel):
+    path: str = Field(description="the field (dotted path), parameter or file at fault")
+    message: str
+    value: Any = Field(None, description="the bad value, cut short")
+
+
+class ErrorDetail(BaseModel):
+    message: str
+    problems: list[Problem] = []
+    more_problems: int | None = Field(None, description="problems left out of the list")
+    error: str | None = Field(None, description="the kind of error")
+
+
+class ErrorOut(BaseModel):
+    """The body of every 4xx (and of the 500 that should never happen)."""
+
+    detail: ErrorDetail
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    status: {"model": ErrorOut, "description": text} for status, text in (
+        (400, "Bad input: a mission field, a terrain check, a body that cannot be parsed; the problems name it"),
+        (403, "Refused: the request came from a foreign origin or host"),
+        (404, "No such resource or route"),
+        (405, "Method not allowed on this path"),
+        (409, "Conflict with the resource's state"),
+        (413, "Request body over its cap"),
+        (415, "Unsupported content type"),
+        (421, "Misdirected: the Host header names none of the server's addresses"),
+        (422, "A missing or ill-typed parameter or field, or a reference to nothing stored"),
+    )
+}
+"""Documented on every operation (``include_router(..., responses=ERROR_RESPONSES)``), so a
+schema-driven client finds no status the schema does not list."""
 
 
 def api_error(status: int, message: str, problems: list[tuple[str, str, Any]] | None = None) -> HTTPException:

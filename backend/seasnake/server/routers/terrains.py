@@ -67,7 +67,7 @@ def upload_terrain(
         raw = _read_capped(sidecar, 4 * 2**20, "sidecar")
         try:
             side = json.loads(raw)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (ValueError, RecursionError) as exc:  # not JSON, not UTF-8, too deep, a huge integer
             raise api_error(400, f"sidecar {sidecar.filename!r}: not valid JSON: {exc}",
                             [("sidecar", "not valid JSON", sidecar.filename)]) from None
     t = store.add_terrain(data, filename, name=name or None, up=up, scale=scale,
