@@ -304,7 +304,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     try:
         serve(host=args.host, port=args.port, viewer_port=args.viewer_port, data_dir=args.data_dir,
-              allow_origins=args.allow_origin)
+              allow_origins=args.allow_origin, recover=args.recover, cancel_grace_s=args.cancel_grace)
     except ServeError as exc:
         print(f"seasnake serve: {exc}", file=sys.stderr)
         return 2
@@ -322,6 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                     help="also accept requests from pages of ORIGIN (e.g. https://lab.example); repeatable. "
                          "Others are refused with 403 (the server's own addresses always work)")
+    sv.add_argument("--recover", action="store_true",
+                    help="rebuild the index (seasnake.sqlite) from the terrain and run folders on disk when it is "
+                         "missing, empty or damaged; what cannot be understood is moved to quarantine/, never deleted")
+    sv.add_argument("--cancel-grace", type=float, default=10.0, metavar="S",
+                    help="seconds a cancelled run gets to stop before it is killed (default 10)")
     sv.set_defaults(func=_serve)
     r = sub.add_parser("run", help="simulate a mission file; writes the recording, exports, summary and plots")
     r.add_argument("mission", help="mission file (YAML or JSON)")

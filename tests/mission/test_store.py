@@ -26,6 +26,7 @@ from seasnake.mission.store import (
     Store,
     StoreError,
     TooLargeError,
+    UnusableDatabaseError,
     safe_filename,
     sql_migration,
 )
@@ -603,7 +604,7 @@ def test_terrain_of_an_active_run_cannot_be_deleted(st):
     st.delete_terrain(t["id"])
 
 
-def test_leftover_folders_of_a_crash_are_removed_at_open(tmp_path):
+def test_leftover_folders_of_a_crash_are_moved_to_quarantine_at_open(tmp_path):
     with Store(tmp_path) as s:
         t = s.add_terrain(box_stl(), "box.stl")
     orphan = tmp_path / "terrains" / "0123456789ab"
@@ -611,9 +612,115 @@ def test_leftover_folders_of_a_crash_are_removed_at_open(tmp_path):
     (orphan / "half.stl").write_bytes(b"x")
     other = tmp_path / "terrains" / "not-an-id"
     other.mkdir()
+    stray = tmp_path / "missions" / "ba9876543210.json"
+    stray.parent.mkdir(exist_ok=True)
+    stray.write_text("{}")
     with Store(tmp_path) as s:
-        assert not orphan.exists() and other.exists()  # only folders named like our ids
+        assert not orphan.exists() and not stray.exists() and other.exists()  # only names like our ids
         assert s.terrain_file(t["id"]).is_file()
+    moved = sorted(p.name for p in (tmp_path / "quarantine").iterdir())
+    assert [m for m in moved if m.endswith("terrains-0123456789ab")] and [m for m in moved if m.endswith("ba9876543210.json")]
+    assert next((tmp_path / "quarantine").glob("*terrains-0123456789ab")).joinpath("half.stl").read_bytes() == b"x"
+    assert "no terrain row with id 0123456789ab" in (tmp_path / "quarantine" / "quarantine.log").read_text()
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+            and p.name != "seasnake.lock"}
+
+
+def _user_data(tmp_path: Path) -> tuple[Path, dict]:
+    """A data directory with a terrain (up/scale not the defaults), a mission, a completed
+    run and a cancelled-while-queued one; returns it and its rows."""
+    d = tmp_path / "data"
+    with Store(d) as s:
+        t = s.add_terrain(box_stl(), "box.stl", name="the box", up="ned", scale=2.0)
+        m = s.add_mission(spec(t["id"], name="box mission", seed=7))
+        r = s.create_run(m["id"])["id"]
+        s.start_run(r)
+        s.write_run_file(r, "summary.json", b'{"duration_s": 5.0, "run": {"status": "completed"}}')
+        s.finish_run(r, "completed", summary={"duration_s": 5.0})
+        q = s.create_run(m["id"])["id"]
+        s.request_cancel(q)
+        rows = {"terrains": s.list_terrains(), "missions": s.list_missions(), "runs": s.list_runs()}
+    return d, rows
+
+
+@pytest.mark.parametrize("damage, problem", [
+    ("empty", "the database is empty (0 bytes) while the data directory holds 1 terrain folder, 2 run folders, 1 mission file"),
+    ("missing", "the database is missing while the data directory holds 1 terrain folder"),
+    ("garbage", "not a SQLite database (file is not a database)"),
+    ("no tables", "the database holds no tables while the data directory holds"),
+])
+def test_a_database_that_cannot_be_trusted_is_refused_and_nothing_is_touched(tmp_path, damage, problem):
+    d, _ = _user_data(tmp_path)
+    db = d / "seasnake.sqlite"
+    if damage == "missing":
+        db.unlink()
+    elif damage == "empty":
+        db.write_bytes(b"")
+    elif damage == "garbage":
+        db.write_bytes(b"\x00garbage" * 1000)
+    else:
+        db.unlink()
+        c = sqlite3.connect(db)  # a valid SQLite file without tables (another program's)
+        c.execute("CREATE TABLE x (a)")
+        c.execute("DROP TABLE x")
+        c.close()
+    before = _files(d)
+    with pytest.raises(UnusableDatabaseError) as e:
+        Store(d)
+    assert e.value.path == db and problem in str(e.value) and "seasnake serve --recover" in str(e.value)
+    assert _files(d) == before
+    Store(tmp_path / "other").close()  # the directory lock was released
+
+
+def test_an_empty_database_file_in_a_new_directory_opens_and_seeds(tmp_path):
+    d = tmp_path / "data"
+    d.mkdir()
+    (d / "seasnake.sqlite").write_bytes(b"")
+    with Store(d) as s:
+        done = s.seed_examples(REPO / "terrain", REPO / "missions")
+        assert done["terrains"] and s.counts()["terrains"] == len(done["terrains"])
+
+
+def test_recover_rebuilds_every_row_from_the_files(tmp_path):
+    d, rows = _user_data(tmp_path)
+    (d / "seasnake.sqlite").unlink()
+    with Store(d, recover=True) as s:
+        assert s.list_terrains() == rows["terrains"]  # up, scale, name, stats, created_at as they were
+        assert s.list_missions() == rows["missions"]
+        got = {r["id"]: r for r in s.list_runs()}
+        for r in rows["runs"]:
+            g = got[r["id"]]
+            for k in ("mission_id", "mission_name", "terrain", "spec", "status", "error", "created_at", "finished_at"):
+                assert g[k] == r[k], k
+        done = next(g for g in got.values() if g["status"] == "completed")
+        assert done["summary"] == {"duration_s": 5.0} and done["progress"] == 1.0
+        assert sorted(s.recovery.terrains) == [t["id"] for t in rows["terrains"]] and not s.recovery.quarantined
+        assert s.seed_examples(REPO / "terrain", REPO / "missions") == {"terrains": {}, "missions": {}}
+    with Store(d) as s:  # a plain open afterwards: the new database is sound
+        assert s.counts() == {"terrains": 1, "missions": 1, "runs": 2}
+
+
+def test_recover_sets_a_damaged_database_aside_and_salvages_its_rows(tmp_path):
+    d, rows = _user_data(tmp_path)
+    mid = rows["missions"][0]["id"]
+    (d / "missions" / f"{mid}.json").unlink()  # only the database still knows the mission
+    db = d / "seasnake.sqlite"
+    raw = bytearray(db.read_bytes())
+    raw[:16] = b"not a header...."  # unreadable as a whole; the pages are still there
+    db.write_bytes(bytes(raw))
+    with pytest.raises(UnusableDatabaseError, match="not a SQLite database"):
+        Store(d)
+    with Store(d, recover=True) as s:
+        assert "unusable" in s.recovery.database
+        assert [m["id"] for m in s.list_missions()] == []  # the header is gone: nothing to salvage
+        assert {t["id"] for t in s.list_terrains()} == {rows["terrains"][0]["id"]}
+        assert len(s.list_runs()) == 2  # from their folders (mission_id None: the mission is gone)
+        assert all(r["mission_id"] is None for r in s.list_runs())
+    moved = [p for p in (d / "quarantine").iterdir() if p.name.endswith("seasnake.sqlite")]
+    assert len(moved) == 1 and moved[0].read_bytes() == bytes(raw)
 
 
 # -- examples ----------------------------------------------------------------------------------------
@@ -673,3 +780,26 @@ def test_seeding_is_all_or_nothing(tmp_path):
         done = s.seed_examples(terr, miss)
         assert list(done["terrains"]) == ["steep_wall.ply"] and list(done["missions"]) == ["demo_wall_mapping.yaml"]
         assert s.counts() == {"terrains": 1, "missions": 1, "runs": 0}
+
+
+def test_recover_salvages_the_rows_that_still_read_past_a_damaged_page(tmp_path):
+    d, rows = _user_data(tmp_path)
+    mid = rows["missions"][0]["id"]
+    (d / "missions" / f"{mid}.json").unlink()  # only the database still knows the mission
+    db = d / "seasnake.sqlite"
+    c = sqlite3.connect(db)
+    page_size = c.execute("PRAGMA page_size").fetchone()[0]
+    root = c.execute("SELECT rootpage FROM sqlite_master WHERE name = 'runs'").fetchone()[0]
+    c.close()
+    raw = bytearray(db.read_bytes())
+    raw[(root - 1) * page_size:(root - 1) * page_size + 8] = b"\xff" * 8  # the runs table's page
+    db.write_bytes(bytes(raw))
+    with pytest.raises(UnusableDatabaseError, match="quick_check"):
+        Store(d)
+    with Store(d, recover=True) as s:
+        assert "1 mission" not in s.recovery.database and "salvaged" in s.recovery.database
+        assert s.list_missions() == rows["missions"]  # salvaged from the damaged database
+        assert s.list_terrains() == rows["terrains"]
+        got = {r["id"]: (r["status"], r["mission_id"]) for r in s.list_runs()}
+        assert got == {r["id"]: (r["status"], mid) for r in rows["runs"]}  # from their folders
+    assert (d / "missions" / f"{mid}.json").is_file()  # its copy written again

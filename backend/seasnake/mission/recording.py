@@ -196,7 +196,8 @@ def plain_json(x: Any) -> Any:
 
 def write_atomic(path: Path, content: bytes) -> Path:
     """Write bytes to ``path`` through a temp file in the same folder and ``os.replace``, so a
-    reader never sees half a file and a crash leaves the old file (or none)."""
+    reader never sees half a file and a crash leaves the old file (or none). An OSError of the
+    write itself (disk full: ENOSPC from write or fsync) is raised with ``path`` as its filename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -207,10 +208,12 @@ def write_atomic(path: Path, content: bytes) -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are meant to be read by others
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path)) from exc
         raise
     return path

@@ -8,12 +8,25 @@ rename)::
     <data_dir>/seasnake.lock         held (flock) while a Store is open
     <data_dir>/terrains/<id>/<file>  the uploaded mesh, byte for byte
     <data_dir>/terrains/<id>/sidecar.json   facts of a generated terrain (wall face, pipe)
+    <data_dir>/terrains/<id>/.meta.json     the row's facts (name, file, up, scale), for --recover
     <data_dir>/runs/<id>/            the run's files: recording.npz, summary.json, exports
+    <data_dir>/runs/<id>/.meta.json  the run's row (mission, spec, status), for --recover
+    <data_dir>/missions/<id>.json    each mission's row (name, spec), for --recover
+    <data_dir>/quarantine/           what the store could not place; moved here, never deleted
 
-Rows are the truth: a terrain or run folder without a row is the leftover of a crash between
-the file write and the insert (or between the delete and the folder removal) and is removed
-when the store opens. A run that was queued or running when its process stopped shows as
-``interrupted`` once the store is opened again.
+Rows are the truth while the database is sound: a terrain or run folder (or mission file)
+without a row is the leftover of a crash between the file write and the insert (or between the
+delete and the folder removal) and is moved into ``quarantine/`` when the store opens. A run
+that was queued or running when its process stopped shows as ``interrupted`` once the store is
+opened again.
+
+The files are never given up for a database that cannot be trusted: a ``seasnake.sqlite`` that
+is missing or empty (0 bytes) or has no tables while terrain/run/mission files exist, that is
+not a SQLite database, or that fails ``PRAGMA quick_check`` is refused at open
+(``UnusableDatabaseError`` naming the file and the first problem), with nothing changed.
+``Store(data_dir, recover=True)`` (``seasnake serve --recover``, ``mission.recovery``) moves such
+a file into ``quarantine/``, salvages what rows it can still read, and rebuilds the index from
+the files on disk; a folder it cannot understand goes to ``quarantine/``.
 
 Thread safety: one connection (``check_same_thread=False``) guarded by a re-entrant lock; every
 statement is short (a progress update is a single UPDATE), and anything slow (parsing a mesh,
@@ -30,6 +43,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import json
+import logging
 import math
 import os
 import re
@@ -50,9 +64,15 @@ from seasnake.mission.recording import write_atomic
 from seasnake.mission.spec import MissionError, MissionSpec, load_mission, parse_mission
 from seasnake.world import terrain as _terrain
 
+log = logging.getLogger("seasnake.store")
+
 DB_NAME = "seasnake.sqlite"
 LOCK_NAME = "seasnake.lock"
 SIDECAR_NAME = "sidecar.json"
+META_NAME = ".meta.json"
+"""A row's facts beside its files (terrain and run folders), read by ``mission.recovery``."""
+QUARANTINE_DIR = "quarantine"
+DATA_FOLDERS = ("terrains", "runs", "missions")
 MAX_TERRAIN_BYTES = 256 * 1024 * 1024
 """Default upload cap (bytes): a 5M-triangle binary STL (the terrain loader's cap) is 250 MB."""
 BUSY_TIMEOUT_S = 10.0
@@ -86,6 +106,123 @@ class ConflictError(StoreError):
 
 class TooLargeError(StoreError):
     """An upload over the size cap; HTTP 413."""
+
+
+RECOVER_HINT = "seasnake serve --recover"
+
+
+class UnusableDatabaseError(StoreError):
+    """``seasnake.sqlite`` cannot be trusted with the files beside it (missing or empty while
+    files exist, not a database, failing ``PRAGMA quick_check``). Nothing was changed; the
+    message names the file, the problem and ``seasnake serve --recover``."""
+
+    def __init__(self, db: Path, problem: str):
+        self.path = Path(db)
+        self.problem = problem
+        quarantine = self.path.parent / QUARANTINE_DIR
+        super().__init__(
+            f"{self.path}: {problem}. Not opened: nothing was changed or deleted. To rebuild the "
+            f"index from the terrain and run folders on disk, start with '{RECOVER_HINT}' (a "
+            f"database file it cannot use, and any folder it cannot understand, is moved into "
+            f"{quarantine}, never deleted)."
+        )
+
+
+def data_files(data_dir: str | Path) -> dict[str, int]:
+    """Entries under ``terrains/``, ``runs/`` and ``missions/`` of a data directory, per folder
+    (what a new, empty database would lose track of)."""
+    out = {}
+    for name in DATA_FOLDERS:
+        d = Path(data_dir) / name
+        try:
+            out[name] = sum(1 for _ in d.iterdir()) if d.is_dir() else 0
+        except OSError:
+            out[name] = 0
+    return out
+
+
+def _files_phrase(counts: dict[str, int]) -> str:
+    what = {"terrains": "terrain folder", "runs": "run folder", "missions": "mission file"}
+    return ", ".join(f"{n} {what[k]}{'s' if n != 1 else ''}" for k, n in counts.items() if n)
+
+
+QUICK_CHECK_MAX_ERRORS = 10
+
+
+def database_problem(data_dir: str | Path) -> str | None:
+    """Why ``<data_dir>/seasnake.sqlite`` must not be opened as the index of this data
+    directory, or None when it may (a sound database, or none/an empty one beside no files: a
+    new data directory). Reads only: a missing file is not created."""
+    data_dir = Path(data_dir)
+    db = data_dir / DB_NAME
+    counts = data_files(data_dir)
+    held = _files_phrase(counts)
+    if not db.exists():
+        wal = db.with_name(db.name + "-wal")
+        if wal.is_file() and wal.stat().st_size > 0:
+            return f"the database is missing but its write-ahead log {wal.name} is there"
+        return f"the database is missing while the data directory holds {held}" if held else None
+    if not db.is_file():
+        return "the database is not a regular file"
+    if db.stat().st_size == 0:
+        return f"the database is empty (0 bytes) while the data directory holds {held}" if held else None
+    try:
+        conn = sqlite3.connect(db, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+    except sqlite3.Error as exc:
+        return f"cannot open the database: {exc}"
+    try:
+        rows = conn.execute(f"PRAGMA quick_check({QUICK_CHECK_MAX_ERRORS:d})").fetchall()
+        msgs = [str(r[0]) for r in rows]
+        if msgs != ["ok"]:
+            more = f" (and {len(msgs) - 1} more)" if len(msgs) > 1 else ""
+            return f"the database failed PRAGMA quick_check: {msgs[0] if msgs else 'no answer'}{more}"
+        tables = conn.execute("SELECT count(*) FROM sqlite_master WHERE type = 'table'").fetchone()[0]
+        if not tables and held:
+            return f"the database holds no tables while the data directory holds {held}"
+    except sqlite3.DatabaseError as exc:
+        if "not a database" in str(exc):
+            return f"not a SQLite database ({exc})"
+        return f"the database is damaged: PRAGMA quick_check failed with {exc}"
+    finally:
+        conn.close()
+    return None
+
+
+def check_database(data_dir: str | Path) -> None:
+    """UnusableDatabaseError if ``database_problem`` finds one (nothing is changed)."""
+    problem = database_problem(data_dir)
+    if problem is not None:
+        raise UnusableDatabaseError(Path(data_dir) / DB_NAME, problem)
+
+
+def quarantine(data_dir: str | Path, path: str | Path, reason: str) -> Path:
+    """Move ``path`` (a file or folder inside ``data_dir``) into ``<data_dir>/quarantine/``,
+    never deleting anything, and note the move and its reason in ``quarantine/quarantine.log``.
+    Returns where it went (``<UTC time>-<its path with '-' for '/'>``, numbered if taken)."""
+    data_dir, path = Path(data_dir), Path(path)
+    qdir = data_dir / QUARANTINE_DIR
+    qdir.mkdir(parents=True, exist_ok=True)
+    try:
+        rel = path.relative_to(data_dir)
+    except ValueError:
+        rel = Path(path.name)
+    stem = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ") + "-" + "-".join(rel.parts)
+    dest, i = qdir / stem, 1
+    while dest.exists() or dest.is_symlink():
+        dest, i = qdir / f"{stem}.{i}", i + 1
+    os.replace(path, dest)
+    with open(qdir / "quarantine.log", "a", encoding="utf-8") as f:
+        f.write(f"{_now()}\t{rel}\t{dest.name}\t{reason}\n")
+    return dest
+
+
+def _read_json_file(path: Path) -> dict | None:
+    """A JSON object from ``path``; None if the file is missing or is not one."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
 
 
 # --------------------------------------------------------------------------------------------
@@ -329,6 +466,8 @@ class Store:
     loaded terrains ``load_terrain`` keeps (meshes of millions of triangles are large).
     ``terrain_dirs``: folders a mission's relative ``terrain`` path is also tried against (after
     the current folder), e.g. the repository root for ``terrain/steep_wall.ply``.
+    ``recover``: rebuild the index from the files on disk instead of refusing an unusable
+    database (``mission.recovery``; what it did is in ``self.recovery``, else None).
     Use as a context manager or call ``close()``.
     """
 
@@ -339,6 +478,7 @@ class Store:
         migrations: Sequence[Migration] = MIGRATIONS,
         terrain_cache_size: int = 2,
         terrain_dirs: Sequence[str | Path] = (),
+        recover: bool = False,
     ):
         self.data_dir = Path(data_dir)
         if self.data_dir.exists() and not self.data_dir.is_dir():
@@ -352,12 +492,22 @@ class Store:
         self._cache_lock = threading.Lock()
         self._cache_size = int(terrain_cache_size)
         self._terrain_dirs = tuple(Path(d) for d in terrain_dirs)
+        self.recovery = None
         self._acquire_dir_lock()
         try:
+            if recover:
+                from seasnake.mission import recovery
+
+                found = recovery.set_aside(self)  # an unusable database file: moved, rows salvaged
+            else:
+                check_database(self.data_dir)
             self._conn = self._connect()
             self.schema_version = _migrate(self._conn, migrations, self.db_path)
             self.interrupted_at_open = self._mark_interrupted()
+            if recover:
+                self.recovery = recovery.reindex(self, found)  # rows for the files without one
             self._sweep_orphans()
+            self._backfill_meta()
         except BaseException:
             self.close()
             raise
@@ -483,14 +633,70 @@ class Store:
         return [r[0] for r in rows]
 
     def _sweep_orphans(self) -> None:
-        for table, folder in (("terrains", "terrains"), ("runs", "runs")):
-            root = self.data_dir / folder
+        """Folders (and mission files) named like our ids without a row go to quarantine/."""
+        for table in DATA_FOLDERS:
+            root = self.data_dir / table
             if not root.is_dir():
                 continue
             known = {r[0] for r in self._query(f"SELECT id FROM {table}")}
-            for p in root.iterdir():
-                if p.is_dir() and _ID_RE.match(p.name) and p.name not in known:
-                    shutil.rmtree(p, ignore_errors=True)
+            for p in sorted(root.iterdir()):
+                rid = p.name[: -len(".json")] if table == "missions" and p.name.endswith(".json") else p.name
+                ours = p.is_file() if table == "missions" else p.is_dir()
+                if ours and _ID_RE.match(rid) and rid not in known:
+                    try:
+                        dest = quarantine(self.data_dir, p, f"no {table[:-1]} row with id {rid} in {DB_NAME}")
+                    except OSError as exc:
+                        log.error("%s: could not move to quarantine: %s", p, exc)
+                        continue
+                    log.warning("%s has no row in %s (the leftover of a crash?): moved to %s", p, DB_NAME, dest)
+
+    # -- the rows' facts beside the files (for mission.recovery) ------------------------------
+
+    def _write_meta(self, path: Path, doc: dict) -> None:
+        """Best effort: the database is the truth, the file a copy for --recover (a copy missing
+        after a failed write is written again at the next open)."""
+        try:
+            write_atomic(path, json.dumps(_jsonable(doc, str(path.name)), indent=1).encode())
+        except OSError as exc:
+            log.error("%s: could not write the row's copy: %s", path, exc)
+
+    def _terrain_meta(self, terrain_id: str) -> None:
+        r = self._query_one("SELECT * FROM terrains WHERE id = ?", (terrain_id,))
+        if r is not None:
+            doc = {k: r[k] for k in ("id", "name", "filename", "format", "up", "scale", "kind", "sidecar",
+                                     "size_bytes", "created_at")}
+            self._write_meta(self.data_dir / "terrains" / terrain_id / META_NAME, doc)
+
+    def _run_meta(self, run_id: str) -> None:
+        r = self._query_one("SELECT * FROM runs WHERE id = ?", (run_id,))
+        if r is not None:
+            doc = {k: r[k] for k in ("id", "mission_id", "mission_name", "terrain", "status", "error",
+                                     "last_good_time_s", "created_at", "started_at", "finished_at")}
+            doc["spec"] = json.loads(r["spec"])
+            self._write_meta(self.data_dir / "runs" / run_id / META_NAME, doc)
+
+    def _mission_file(self, mission_id: str) -> Path:
+        return self.data_dir / "missions" / f"{mission_id}.json"
+
+    def _mission_meta(self, mission_id: str) -> None:
+        r = self._query_one("SELECT * FROM missions WHERE id = ?", (mission_id,))
+        if r is not None:
+            doc = {k: r[k] for k in ("id", "name", "terrain", "created_at", "updated_at")}
+            doc["spec"] = json.loads(r["spec"])
+            self._write_meta(self._mission_file(mission_id), doc)
+
+    def _backfill_meta(self) -> None:
+        """Write the copies a data directory made before they existed (or after a failed write)."""
+        for (tid,) in self._query("SELECT id FROM terrains"):
+            folder = self.data_dir / "terrains" / tid
+            if folder.is_dir() and not (folder / META_NAME).exists():
+                self._terrain_meta(tid)
+        for (rid,) in self._query("SELECT id FROM runs"):
+            if not (self.data_dir / "runs" / rid / META_NAME).exists():
+                self._run_meta(rid)
+        for (mid,) in self._query("SELECT id FROM missions"):
+            if not self._mission_file(mid).exists():
+                self._mission_meta(mid)
 
     def counts(self) -> dict[str, int]:
         """Rows per table: {'terrains': n, 'missions': n, 'runs': n}."""
@@ -579,6 +785,7 @@ class Store:
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
+        self._terrain_meta(tid)
         return self.get_terrain(tid)
 
     def get_terrain(self, terrain_id: str) -> dict:
@@ -682,6 +889,7 @@ class Store:
                 "INSERT INTO missions (id, name, terrain, spec, created_at, updated_at) VALUES (?, ?, ?, ?, ?, ?)",
                 (mid, spec.name, spec.terrain, spec.model_dump_json(), now, now),
             )
+        self._mission_meta(mid)
         return self.get_mission(mid)
 
     def add_mission_text(self, text: str, source: str = "<text>") -> dict:
@@ -709,6 +917,7 @@ class Store:
             )
             if cur.rowcount == 0:
                 raise NotFoundError("mission", mission_id)
+        self._mission_meta(mission_id)
         return self.get_mission(mission_id)
 
     def get_mission(self, mission_id: str) -> dict:
@@ -736,6 +945,10 @@ class Store:
                 names = ", ".join(f"{r['id']} ({r['status']})" for r in active)
                 raise ConflictError(f"mission {mission_id} has active run(s) {names}; cancel them first")
             c.execute("DELETE FROM missions WHERE id = ?", (mission_id,))
+        try:
+            self._mission_file(mission_id).unlink(missing_ok=True)
+        except OSError as exc:
+            log.error("mission %s: could not remove its file: %s", mission_id, exc)
 
     # -- runs --------------------------------------------------------------------------------
 
@@ -751,6 +964,7 @@ class Store:
                 " VALUES (?, ?, ?, ?, ?, 'queued', 0, ?)",
                 (rid, mission_id, m["name"], m["terrain"], m["spec"], now),
             )
+        self._run_meta(rid)
         return self.get_run(rid)
 
     def _status(self, c: sqlite3.Connection, run_id: str) -> str:
@@ -805,6 +1019,8 @@ class Store:
                 c.execute("UPDATE runs SET cancel_requested = 1 WHERE id = ?", (run_id,))
             else:
                 raise ConflictError(f"run {run_id} is {status}; only a queued or running run can be cancelled")
+        if status == "queued":
+            self._run_meta(run_id)
         return self.get_run(run_id)
 
     def finish_run(
@@ -841,6 +1057,7 @@ class Store:
                 " eta_s = CASE WHEN ? = 'completed' THEN 0.0 ELSE NULL END WHERE id = ?",
                 (status, summary_json, error, last_good, _now(), status, status, run_id),
             )
+        self._run_meta(run_id)
         return self.get_run(run_id)
 
     def get_run(self, run_id: str) -> dict:

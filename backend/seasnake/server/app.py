@@ -250,6 +250,8 @@ def create_app(
     plots: bool = True,
     frontend_dir: str | Path | None = FRONTEND_DIR,
     origin_policy: OriginPolicy | None = None,
+    recover: bool = False,
+    cancel_grace_s: float = 10.0,
 ) -> FastAPI:
     """The seasnake API and dashboard over the data directory ``data_dir`` (created if missing).
 
@@ -258,14 +260,16 @@ def create_app(
     max_upload_bytes: terrain upload cap. start_method: 'forkserver' or 'spawn' for the run
     processes. plots: write each run's PNG plots. frontend_dir: the static dashboard (None: none).
     origin_policy: the Host and Origin checks of the API and the viewer's websocket (None: none;
-    ``seasnake serve`` always gives one).
+    ``seasnake serve`` always gives one). recover: open the store with ``recover=True`` (rebuild
+    the index from the files on disk; ``mission.recovery``). cancel_grace_s: how long a cancelled
+    run may take to stop before its process is killed (``RunWorker``).
     """
     data_dir = Path(data_dir).expanduser()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         try:
-            store = Store(data_dir, terrain_dirs=[REPO_DIR])
+            store = Store(data_dir, terrain_dirs=[REPO_DIR], recover=recover)
         except BaseException as exc:
             app.state.startup_error = exc  # for serve(), which reports it after uvicorn gave up
             raise
@@ -280,7 +284,11 @@ def create_app(
                 if done["terrains"] or done["missions"]:
                     log.info("seeded %s with %d example terrains and %d missions", data_dir,
                              len(done["terrains"]), len(done["missions"]))
-            worker = RunWorker(store, max_workers=max_workers, start_method=start_method, plots=plots).start()
+            if store.recovery is not None:  # --recover: say what was indexed and what was set apart
+                for line in store.recovery.summary().splitlines():
+                    log.warning("%s", line)
+            worker = RunWorker(store, max_workers=max_workers, start_method=start_method, plots=plots,
+                               cancel_grace_s=cancel_grace_s).start()
             app.state.store, app.state.worker = store, worker
             app.state.viewer = None
             if viewer_port is not None:

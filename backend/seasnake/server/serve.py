@@ -29,6 +29,12 @@ from seasnake.server.origins import WILDCARD_HOSTS, OriginPolicy, OriginValueErr
 
 
 
+GRACEFUL_SHUTDOWN_S = 3.0
+"""On SIGTERM/Ctrl-C, s that open requests (a slow upload streaming in) get before they are cut."""
+CANCEL_GRACE_S = 10.0
+"""Default of ``--cancel-grace``: s a cancelled run gets to write its partial outputs and stop."""
+
+
 class ServeError(SeasnakeError, RuntimeError):
     """The server cannot start (a port in use, the data directory locked); the message says
     which and what to do."""
@@ -126,12 +132,21 @@ def serve(
     max_workers: int = 1,
     log_level: str = "info",
     allow_origins: Sequence[str] = (),
+    recover: bool = False,
+    cancel_grace_s: float = CANCEL_GRACE_S,
 ) -> None:
     """Run the server until interrupted (Ctrl-C / SIGTERM: runs in progress are stopped and show
     as interrupted at the next start). viewer_port None: no 3D viewer. data_dir None:
     :func:`default_data_dir`. allow_origins: origins besides the server's own whose pages may
     use the API and the viewer (``--allow-origin``). Raises ServeError (port taken, data
-    directory in use, a bad origin) before serving anything."""
+    directory in use, a bad origin) before serving anything.
+
+    The data directory's database is checked first (``store.check_database``): missing or
+    empty beside existing terrain/run folders, not a database, or failing ``PRAGMA
+    quick_check``, it is a ServeError naming the file, with nothing changed. recover: rebuild
+    the index from the files on disk instead (``--recover``, ``mission.recovery``).
+    cancel_grace_s: how long a cancelled run may take to stop before it is killed. SIGTERM
+    waits at most ``GRACEFUL_SHUTDOWN_S`` for open requests (a slow upload) before closing them."""
     import uvicorn
 
     from seasnake.server.app import create_app
@@ -141,6 +156,13 @@ def serve(
         allow_origins = tuple(normalize_origin(o) for o in allow_origins)
     except OriginValueError as exc:
         raise ServeError(str(exc)) from None
+    if not recover:
+        from seasnake.mission.store import UnusableDatabaseError, check_database
+
+        try:
+            check_database(data)
+        except UnusableDatabaseError as exc:
+            raise ServeError(str(exc)) from None
     if viewer_port is not None and viewer_port == port and port != 0:
         raise ServeError(f"--port and --viewer-port are both {port}; they need two different ports")
     sock = bind_socket(host, port, "API", "--port")
@@ -152,8 +174,9 @@ def serve(
         address, port = sock.getsockname()[:2]
         policy = OriginPolicy(host, port, viewer_port, allow_origins, bound_address=address)
         app = create_app(data, viewer_port=viewer_port, viewer_host=host, max_workers=max_workers,
-                         origin_policy=policy)
-        config = uvicorn.Config(app, host=host, port=port, log_level=log_level, lifespan="on")
+                         origin_policy=policy, recover=recover, cancel_grace_s=cancel_grace_s)
+        config = uvicorn.Config(app, host=host, port=port, log_level=log_level, lifespan="on",
+                                timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S)
         server = uvicorn.Server(config)
         warning = exposure_warning(host, address, port, viewer_port)
         if warning is not None:

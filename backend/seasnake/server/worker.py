@@ -4,34 +4,51 @@ responsive (the simulation loop is pure Python and would hold the GIL in a threa
 Design::
 
     API thread      RunWorker.submit(run_id)      queue (FIFO, in memory) --+
-    API thread      RunWorker.cancel(run_id)      store.request_cancel + Event.set
+    API thread      RunWorker.cancel(run_id)      store.request_cancel + CancelFlag.set
     supervisor      one thread: starts queued runs (at most ``max_workers`` at a time), waits on
     thread          the children's pipes and sentinels, writes progress and results to the store
     child process   run_mission(spec) -> writes the run's files (atomic) into store.run_dir(id)
-                    -> sends {"type": "result", ...}; polls the cancel Event; never opens the
+                    -> sends {"type": "result", ...}; polls the cancel flag; never opens the
                     Store (its flock allows one Store per data directory)
 
 Messages from a child (over a one-way ``multiprocessing.Pipe``): ``progress`` (fraction,
 sim_time_s, eta_s; at most every ``PROGRESS_PERIOD_S`` of wall time) and one ``result``
 (status, reason, last_good_time_s, summary, files). A child that exits without a result
 (crash, kill) fails its run with the exit code. A cancelled child that does not stop within
-``cancel_grace_s`` is terminated and its run finished as cancelled.
+``cancel_grace_s`` gets SIGTERM, then SIGKILL to its process group ``KILL_GRACE_S`` later (a
+stopped one, SIGSTOP, at once), and its run is finished as cancelled: the slot is free again.
+
+A child never outlives the server nor writes into a run that is gone: it runs in a process
+group of its own, has a parent-death signal (Linux ``prctl(PR_SET_PDEATHSIG, SIGKILL)``: its
+parent is the fork server, which exits with the server) and a watchdog thread that exits at
+once when the server's end of its pipe closes (``kill -9`` of the server included). Before it
+writes its outputs, and between them, it checks that the server is there, the run folder exists
+and the run is still ``running`` in the database (read-only); otherwise it writes nothing. The
+parent refuses a result for a run that is no longer running (``Store.finish_run``). A run
+whose outputs could not be written (disk full, ...) is ``failed`` with the reason.
 
 Processes come from the ``forkserver`` context with the runner preloaded (a child starts in
 tens of milliseconds, from a clean single-threaded server, not from the uvicorn process), or
 from ``spawn`` (about 2 s of imports per run) if asked.
 
-Shutdown (``close``): queued runs stay queued, running children get the cancel Event and
+Shutdown (``close``): queued runs stay queued, running children get the cancel flag and
 ``shutdown_grace_s`` to write what they have, then are terminated; their rows are left as they
 are, so the next Store open marks them ``interrupted`` (partial files are kept).
 """
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import json
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
+import os
+import select
+import signal
+import sqlite3
+import sys
 import threading
 import time
 import traceback
@@ -48,6 +65,18 @@ log = logging.getLogger("seasnake.server.worker")
 
 PROGRESS_PERIOD_S = 0.2
 """Smallest wall-clock spacing of progress messages from a child, s."""
+
+KILL_GRACE_S = 2.0
+"""After the SIGTERM of a child that ignored its cancel, s until SIGKILL to its process group."""
+
+EXIT_SERVER_GONE = 86
+"""Exit code of a child whose server went away (its watchdog saw the pipe close)."""
+
+TEST_FAULT_ENV = "SEASNAKE_TEST_FAULT"
+"""Set only by tests, read in the run child: ``enospc`` makes every file the child writes fail
+as on a full disk (``os.fsync`` raises ENOSPC), to prove that such a run ends ``failed``."""
+
+PR_SET_PDEATHSIG = 1
 
 REPO_DIR = Path(__file__).resolve().parents[3]
 
@@ -84,10 +113,13 @@ def _world_of(job: dict, spec):
     return World(terrain, t["sidecar"], t["label"])
 
 
-def _write_outputs(result, out_dir: Path, robot, world, spec, plots: bool) -> tuple[list[str], str | None]:
+def _write_outputs(result, out_dir: Path, robot, world, spec, plots: bool,
+                   check: Callable[[str], None] = lambda stage: None) -> tuple[list[str], str | None]:
     """The run's files. ``mission.outputs.write_run_outputs`` when it exists (recording.npz,
     summary.json, csv, mcap, plots); recording.npz and summary.json are always there (written
-    here if the full set failed). Returns (file names, error of the full set or None)."""
+    here if the full set failed) unless they cannot be written either. ``check(stage)`` is
+    called between files (it raises _RunGone to stop). Returns (file names, error of the
+    full set or None)."""
     from seasnake.mission.recording import write_atomic
 
     err = None
@@ -98,24 +130,117 @@ def _write_outputs(result, out_dir: Path, robot, world, spec, plots: bool) -> tu
     if write_run_outputs is not None:
         try:
             mesh = world.terrain.mesh if world.terrain is not None else None
-            write_run_outputs(result, out_dir, robot=robot, terrain_mesh=mesh, spec=spec, plots=plots)
+            write_run_outputs(result, out_dir, robot=robot, terrain_mesh=mesh, spec=spec, plots=plots, progress=check)
         except Exception as exc:  # keep the recording even if an export or a plot fails
-            err = f"outputs: {type(exc).__name__}: {exc}"
-    if not (out_dir / "recording.npz").is_file():
-        result.recording.save_npz(out_dir / "recording.npz")
-    if not (out_dir / "summary.json").is_file():
-        summary = {**result.summary, "status": result.status, "reason": result.reason}
-        write_atomic(out_dir / "summary.json", json.dumps(plain_json(summary), indent=1).encode())
+            err = f"outputs: {_write_error(exc)}"
+    try:
+        if not (out_dir / "recording.npz").is_file():
+            check("recording")
+            result.recording.save_npz(out_dir / "recording.npz")
+        if not (out_dir / "summary.json").is_file():
+            check("summary")
+            summary = {**result.summary, "status": result.status, "reason": result.reason}
+            write_atomic(out_dir / "summary.json", json.dumps(plain_json(summary), indent=1).encode())
+    except OSError as exc:
+        err = err or f"outputs: {_write_error(exc)}"
     names = sorted(p.name for p in out_dir.iterdir() if p.is_file() and not p.name.startswith("."))
     return names, err
+
+
+class _RunGone(BaseException):
+    """The run's outputs must not be written (the server or the run is gone); the message says
+    why. A BaseException: the exporters' ``except Exception`` lets it through."""
+
+
+def _pipe_closed(fd: int, timeout_ms: int = 0) -> bool:
+    """The reading end of the pipe whose writing end is ``fd`` is closed (Linux: POLLERR)."""
+    p = select.poll()
+    p.register(fd, select.POLLERR | select.POLLHUP)
+    return any(ev & (select.POLLERR | select.POLLHUP | select.POLLNVAL) for _, ev in p.poll(timeout_ms))
+
+
+def _watch_server(fd: int, done: threading.Event) -> None:
+    """Watchdog thread of a child: exit at once (no outputs, no cleanup) when the server's end
+    of the result pipe closes, i.e. the server died."""
+    while not done.is_set():
+        try:
+            if _pipe_closed(fd, 500) and not done.is_set():
+                os._exit(EXIT_SERVER_GONE)
+        except (OSError, ValueError):
+            return
+
+
+def _die_with_server(conn, done: threading.Event) -> None:
+    """A process group of its own, the parent-death signal (Linux) and the pipe watchdog."""
+    try:
+        os.setpgid(0, 0)
+    except OSError:
+        pass
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() == 1 or _pipe_closed(conn.fileno()):  # gone before the signal was set
+        os._exit(EXIT_SERVER_GONE)
+    threading.Thread(target=_watch_server, args=(conn.fileno(), done), name="seasnake-run-watchdog",
+                     daemon=True).start()
+
+
+def _inject_test_fault() -> None:
+    if os.environ.get(TEST_FAULT_ENV) == "enospc":
+        def _full_disk(fd):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        os.fsync = _full_disk
+
+
+def _why_not_write(job: dict, conn) -> str | None:
+    """Why the child must not write the run's outputs now, or None. Reads the run's status from
+    the database read-only (the Store, and its lock, stay with the server)."""
+    if os.getppid() == 1 or _pipe_closed(conn.fileno()):
+        return "the server stopped"
+    if not Path(job["out_dir"]).is_dir():
+        return "the run's folder was deleted"
+    db = job.get("db_path")
+    if not db:
+        return None
+    try:
+        c = sqlite3.connect(f"{Path(db).as_uri()}?mode=ro", uri=True, timeout=5.0)
+        try:
+            row = c.execute("SELECT status FROM runs WHERE id = ?", (job["run_id"],)).fetchone()
+        finally:
+            c.close()
+    except sqlite3.Error:
+        return None  # cannot tell: the server refuses a late result anyway
+    if row is None:
+        return "the run was deleted"
+    if row[0] != "running":
+        return f"the run is {row[0]}"
+    return None
+
+
+def _write_error(exc: BaseException) -> str:
+    """An output write error without server paths: 'No space left on device (ENOSPC) writing
+    recording.npz'."""
+    if isinstance(exc, OSError):
+        code = errno.errorcode.get(exc.errno, str(exc.errno)) if exc.errno is not None else None
+        what = exc.strerror or str(exc) or type(exc).__name__
+        name = Path(str(exc.filename)).name if exc.filename else None
+        return what + (f" ({code})" if code else "") + (f" writing {name}" if name else "")
+    return f"{type(exc).__name__}: {exc}"
 
 
 def child_main(job: dict, conn, cancel) -> None:
     """Entry point of a run's child process. ``job``: {run_id, spec (MissionSpec JSON),
     terrain (None or {path, filename, up, scale, max_triangles, sidecar, label}), out_dir,
     plots (bool: write the PNG plots)};
-    ``conn``: the sending end of a Pipe; ``cancel``: a multiprocessing Event."""
+    ``conn``: the sending end of a Pipe; ``cancel``: a CancelFlag (``is_set()``)."""
     out_dir = Path(job["out_dir"])
+    done = threading.Event()
+    _die_with_server(conn, done)
+    _inject_test_fault()
     try:
         from seasnake.mission.runner import load_robot_for, run_mission
         from seasnake.mission.spec import MissionSpec
@@ -140,14 +265,28 @@ def child_main(job: dict, conn, cancel) -> None:
             _send(conn, {"type": "result", "status": "failed", "reason": f"planning: {exc}",
                          "last_good_time_s": None, "summary": None, "files": []})
             return
-        files, out_err = _write_outputs(result, out_dir, robot, world, spec, bool(job.get("plots", True)))
+
+        def check(stage: str) -> None:
+            why = _why_not_write(job, conn)
+            if why is not None:
+                raise _RunGone(why)
+
+        try:
+            check("start")
+            files, out_err = _write_outputs(result, out_dir, robot, world, spec, bool(job.get("plots", True)), check)
+        except _RunGone as gone:
+            _send(conn, {"type": "result", "status": "failed", "reason": f"outputs not written: {gone}",
+                         "last_good_time_s": None, "summary": None, "files": []})
+            return
         summary = dict(result.summary)
-        if out_err is not None:
-            summary["outputs_error"] = out_err
-        reason = result.reason
-        if result.status == "cancelled" and not reason:
+        status, reason = result.status, result.reason
+        if status == "cancelled" and not reason:
             reason = "cancelled"
-        _send(conn, {"type": "result", "status": result.status, "reason": reason,
+        if out_err is not None:  # a run whose outputs are not all there did not complete
+            summary["outputs_error"] = out_err
+            reason = out_err if status == "completed" else f"{reason or status}; {out_err}"
+            status = "failed"
+        _send(conn, {"type": "result", "status": status, "reason": reason,
                      "last_good_time_s": float(result.last_good_time_s), "summary": plain_json(summary),
                      "files": files})
     except BaseException as exc:  # anything else: the run fails with the reason, never silently
@@ -155,6 +294,7 @@ def child_main(job: dict, conn, cancel) -> None:
         _send(conn, {"type": "result", "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
                      "last_good_time_s": None, "summary": None, "files": [], "traceback": tb})
     finally:
+        done.set()  # the watchdog must not take the pipe's closing for the server's death
         try:
             conn.close()
         except OSError:
@@ -170,11 +310,28 @@ class _Active:
     run_id: str
     process: Any  # multiprocessing Process
     conn: Any  # receiving end
-    cancel: Any  # Event
+    cancel: Any  # CancelFlag
     started: float
     result: dict | None = None
     cancel_at: float | None = None
+    term_at: float | None = None  # SIGTERM sent (cancel not heeded)
+    killed: bool = False  # SIGKILL sent
     last_progress: dict = field(default_factory=dict)
+
+
+class CancelFlag:
+    """A run's cancel request, shared with its child: one byte of shared memory read and written
+    without a lock. (A multiprocessing Event has a lock that the child takes in ``is_set``; a
+    child stopped or killed while holding it would block the server's ``set`` for good.)"""
+
+    def __init__(self, ctx):
+        self._flag = ctx.RawValue(ctypes.c_ubyte, 0)
+
+    def set(self) -> None:
+        self._flag.value = 1
+
+    def is_set(self) -> bool:
+        return bool(self._flag.value)
 
 
 def _context(start_method: str):
@@ -193,6 +350,30 @@ def _alive(process) -> bool:
         return process.is_alive()
     except ValueError:
         return False
+
+
+def _signal_group(process, sig: int) -> None:
+    """``sig`` to the child's process group (itself and anything it started), or to the child
+    alone while it has no group of its own yet; a child already gone is no error."""
+    pid = process.pid
+    if pid is None or not _alive(process):
+        return
+    try:
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, sig)
+        else:
+            os.kill(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _stopped(pid: int | None) -> bool:
+    """The process is stopped (SIGSTOP, or traced); Linux /proc, else False."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except (OSError, TypeError):
+        return False
+    return stat[stat.rindex(")") + 2:][:1] in ("T", "t")
 
 
 def _join(process, timeout_s: float) -> None:
@@ -306,10 +487,11 @@ class RunWorker:
             _join(a.process, max(0.0, deadline - time.monotonic()))
         for a in active:
             if _alive(a.process):
-                a.process.terminate()
-                _join(a.process, 2.0)
+                _signal_group(a.process, signal.SIGTERM)
+                _signal_group(a.process, signal.SIGCONT)
+                _join(a.process, KILL_GRACE_S)
             if _alive(a.process):
-                a.process.kill()
+                _signal_group(a.process, signal.SIGKILL)
                 _join(a.process, 2.0)
             self._release(a)
         with self._lock:
@@ -355,12 +537,30 @@ class RunWorker:
                     self._drain(a)
                     if not a.process.is_alive():
                         self._reap(a)
-                    elif a.cancel_at is not None and time.monotonic() - a.cancel_at > self.cancel_grace_s:
-                        log.warning("run %s: no stop %.0f s after cancel; terminating", a.run_id, self.cancel_grace_s)
-                        a.process.terminate()
+                    elif a.cancel_at is not None:
+                        self._escalate(a)
             except Exception:  # the supervisor must survive a bad message or a store hiccup
                 log.exception("run supervisor")
                 time.sleep(0.2)
+
+    def _escalate(self, a: _Active) -> None:
+        """A cancelled child still running: SIGTERM after ``cancel_grace_s``, SIGKILL to its
+        process group ``KILL_GRACE_S`` later; a stopped child SIGKILL at once (it cannot stop
+        by itself, and it holds a worker slot)."""
+        now = time.monotonic()
+        if a.term_at is None and now - a.cancel_at > self.cancel_grace_s:
+            a.term_at = now
+            if _stopped(a.process.pid):  # SIGSTOP: it cannot heed SIGTERM; it blocks the slot
+                log.warning("run %s: stopped (SIGSTOP) %.1f s after cancel; killing", a.run_id, self.cancel_grace_s)
+                _signal_group(a.process, signal.SIGKILL)
+                a.killed = True
+                return
+            log.warning("run %s: no stop %.1f s after cancel; terminating", a.run_id, self.cancel_grace_s)
+            _signal_group(a.process, signal.SIGTERM)
+        elif a.term_at is not None and not a.killed and now - a.term_at > KILL_GRACE_S:
+            log.warning("run %s: still there %.1f s after SIGTERM; killing", a.run_id, KILL_GRACE_S)
+            _signal_group(a.process, signal.SIGKILL)
+            a.killed = True
 
     def _start_queued(self) -> None:
         while True:
@@ -392,7 +592,8 @@ class RunWorker:
                 "label": t["name"],
             }
         return {"run_id": run["id"], "spec": spec.model_dump_json(), "terrain": terrain,
-                "out_dir": str(self.store.run_dir(run["id"])), "plots": self.plots}
+                "out_dir": str(self.store.run_dir(run["id"])), "plots": self.plots,
+                "db_path": str(self.store.db_path)}
 
     def _launch(self, run_id: str) -> None:
         run = self.store.get_run(run_id)
@@ -401,7 +602,7 @@ class RunWorker:
         job = self._job(run)
         self.store.start_run(run_id)
         recv, send = self._ctx.Pipe(duplex=False)
-        cancel = self._ctx.Event()
+        cancel = CancelFlag(self._ctx)
         p = self._ctx.Process(target=child_main, args=(job, send, cancel), name=f"seasnake-run-{run_id}", daemon=True)
         try:
             p.start()
@@ -446,6 +647,10 @@ class RunWorker:
     def _reap(self, a: _Active) -> None:
         a.process.join(timeout=1.0)
         self._drain(a)
+        # out of the active set before the run is finished in the store (a caller that sees it
+        # finished sees a free slot) and before its Process object is closed (pids())
+        with self._lock:
+            self._active.pop(a.run_id, None)
         r = a.result
         if r is not None:
             status = r["status"]
@@ -457,15 +662,16 @@ class RunWorker:
             self._finish(a.run_id, status, summary=r.get("summary"), error=error,
                          last_good_time_s=r.get("last_good_time_s"))
         elif a.cancel_at is not None:
-            self._finish(a.run_id, "cancelled", error="cancelled (the worker process was stopped)",
+            how = "killed" if a.killed else "terminated" if a.term_at is not None else "stopped"
+            self._finish(a.run_id, "cancelled",
+                         error=f"cancelled (the worker process was {how}"
+                               + (f" {self.cancel_grace_s:g} s after the cancel" if a.term_at is not None else "") + ")",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
         else:
             code = a.process.exitcode
             self._finish(a.run_id, "failed",
                          error=f"the worker process exited with code {code} before reporting a result",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
-        with self._lock:  # out of the active set before its Process object is closed (pids())
-            self._active.pop(a.run_id, None)
         self._release(a)
 
     def _release(self, a: _Active) -> None:
