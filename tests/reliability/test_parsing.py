@@ -5,7 +5,7 @@ problem, a short error body without traceback or server path, the server still a
 no mission created or changed. The same reader serves the CLI (``seasnake mission check``,
 ``seasnake run``), tested at the end.
 
-Cases (P1..P40; the closing note of issue 11 lists their results):
+Cases (P1..P45; the closing note of issue 11 lists their results):
 P1  alias bomb (billion laughs), YAML body to POST /api/missions: 400 <yaml> "aliases", health < 100 ms
 P2  the same bomb as {"text": ...} to POST /api/missions/validate: 400, health < 100 ms
 P3  the bomb to PUT /api/missions/{id}: 400, the mission unchanged
@@ -41,13 +41,16 @@ P32 binary garbage as YAML: 400 <yaml>
 P33 binary garbage as JSON: 400 <json>
 P34 recursive YAML alias (&a [*a]): 400 "recursive"
 P35 YAML timestamp 2001-13-45: 400 <yaml> "month"
-P36 YAML python tag (!!python/object/apply:os.system): 400 <yaml>, nothing run
+P36 YAML python tag (!!python/object/apply:os.system): 400 <yaml>, refused by the safe loader
 P37 {"text": 5}: 400 "text"
-P38 100000 '[' as the JSON body of POST /api/runs: 4xx, no 500
-P39 a 5000-digit mission_id in POST /api/runs: 4xx, no 500
+P38 100000 '[' as the JSON body of POST /api/runs: 400 "body" (FastAPI's body parser), no 500
+P39 a 5000-digit mission_id in POST /api/runs: 400 "body", no 500
 P40 DELETE /api/missions: 405 with Allow; GET /api/nothing: 404 naming the path
 P41 CLI: seasnake mission check on the alias bomb: exit 2, "aliases", within seconds
 P42 CLI: seasnake run on a 5000-digit integer and on deep YAML: exit 2, the problem named, no outputs
+P43 a GLB upload whose JSON chunk nests 100000 deep: 400 naming the file, no terrain stored
+P44 a terrain sidecar nested 100000 deep, and one a 5000-digit integer: 400 "sidecar", no terrain
+P45 a 5000-digit max_points query: 422 naming query.max_points
 """
 
 from __future__ import annotations
@@ -391,10 +394,9 @@ def test_p22_to_p37_bad_bodies(server, before, case, ctype, body, status, words,
 
 def test_p38_p39_run_bodies_never_500(server, before):
     r = post(server, "/api/runs", b"[" * 100_000, "application/json")  # P38
-    assert 400 <= r.status_code < 500 and len(r.content) < MAX_BODY, (r.status_code, r.text[:500])
+    refused(server, before, r, 400, "JSON", field="body")
     r = post(server, "/api/runs", b'{"mission_id": ' + b"9" * 5000 + b"}", "application/json")  # P39
-    assert 400 <= r.status_code < 500 and len(r.content) < MAX_BODY, (r.status_code, r.text[:500])
-    assert server.alive() and missions(server) == before
+    refused(server, before, r, 400, "JSON", field="body")
     assert server.request("GET", "/api/runs").json() == []
 
 
@@ -404,6 +406,27 @@ def test_p40_method_not_allowed_and_unknown_route(server, before):
     assert set(r.headers["allow"].split(", ")) >= {"GET", "POST"}, r.headers
     r = server.request("GET", "/api/nothing/" + "x" * 5000)
     refused(server, before, r, 404, "no API route", field="path")
+
+
+def terrains(server) -> list:
+    r = server.request("GET", "/api/terrains")
+    assert r.status_code == 200, r.text
+    return [t["id"] for t in r.json()]
+
+
+def test_p43_to_p45_nested_json_in_uploads_and_huge_query_numbers(server, before):
+    had = terrains(server)
+    deep = b"[" * 100_000
+    glb = b"glTF" + (2).to_bytes(4, "little") + (20 + len(deep)).to_bytes(4, "little") + len(deep).to_bytes(4, "little") + b"JSON" + deep
+    r = server.request("POST", "/api/terrains", files={"file": ("deep.glb", glb)})  # P43
+    refused(server, before, r, 400, "deep.glb", "JSON chunk", field="file")
+    stl = b"solid x\nendsolid x\n"
+    for name, side in (("deep.json", deep), ("int.json", b"9" * 5000)):  # P44
+        r = server.request("POST", "/api/terrains", files={"file": ("x.stl", stl), "sidecar": (name, side)})
+        refused(server, before, r, 400, name, "not valid JSON", field="sidecar")
+    r = server.request("GET", "/api/runs/000000000000/recording", params={"max_points": "9" * 5000})  # P45
+    refused(server, before, r, 422, "max_points", field="query.max_points")
+    assert terrains(server) == had
 
 
 # -- P41, P42: the same reader in the CLI -----------------------------------------------------

@@ -179,7 +179,15 @@ def _install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
-        d = exc.detail if isinstance(exc.detail, dict) else detail(str(exc.detail))
+        if isinstance(exc.detail, dict):
+            d = exc.detail
+        elif exc.status_code == 400 and str(exc.detail) == "There was an error parsing the body":
+            # FastAPI's answer to a JSON body it could not decode (nested past the parser's
+            # depth, an integer past Python's 4300 digits): say so, and name the body
+            d = detail("the request body could not be read as JSON: nested too deeply, a number too long, or "
+                       "not JSON at all", [("body", "not readable as JSON", None)], "BodyError")
+        else:
+            d = detail(str(exc.detail))
         return JSONResponse(status_code=exc.status_code, content={"detail": d}, headers=getattr(exc, "headers", None))
 
 
