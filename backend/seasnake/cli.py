@@ -60,16 +60,17 @@ def _mission_plan_check(file: str, spec) -> int:
     """Plan the mission against its terrain (when the terrain file resolves) and the flight
     envelope: print the planning error (exit 2) or the warnings."""
     from seasnake.errors import SeasnakeError
-    from seasnake.mission.runner import load_robot_for, plan_mission, resolve_terrain
+    from seasnake.mission.resolve import FileResolver
+    from seasnake.mission.runner import plan_mission
 
-    base = Path(file).resolve().parent
+    files = FileResolver(Path(file).resolve().parent)  # the CLI's: files relative to the mission file
     try:
-        world = resolve_terrain(spec, base)
+        world = files.world(spec)
     except SeasnakeError as exc:
         print(f"{file}: not planned (the terrain does not resolve here: {exc})")
         return 0
     try:
-        plan = plan_mission(spec, world, load_robot_for(spec, base))
+        plan = plan_mission(spec, world, files.robot(spec))
     except SeasnakeError as exc:
         print(f"{file}: planning error: {exc}", file=sys.stderr)
         return 2
@@ -193,15 +194,16 @@ def _run(args: argparse.Namespace) -> int:
 
     from seasnake.errors import SeasnakeError
     from seasnake.mission.outputs import write_run_outputs
-    from seasnake.mission.runner import resolve_terrain, run_mission
+    from seasnake.mission.resolve import FileResolver
+    from seasnake.mission.runner import run_mission
     from seasnake.mission.spec import MissionError, load_mission
 
     try:
         spec = load_mission(args.mission)
         if args.terrain is not None:
             spec = spec.model_copy(update={"terrain": str(Path(args.terrain).resolve())})
-        base = Path(args.mission).resolve().parent
-        world = resolve_terrain(spec, base)
+        files = FileResolver(Path(args.mission).resolve().parent)  # files the CLI user named
+        world = files.world(spec)
     except (MissionError, SeasnakeError) as exc:
         print(f"seasnake run: {exc}", file=sys.stderr)
         return 2
@@ -211,7 +213,7 @@ def _run(args: argparse.Namespace) -> int:
     bar = _ProgressBar()
     print(f"seasnake run: {spec.name!r} ({len(spec.segments)} segments), outputs in {out}", file=sys.stderr)
     try:
-        result = run_mission(spec, world=world, base_dir=base, progress=bar, cancel=stop.is_set)
+        result = run_mission(spec, world=world, resolver=files, progress=bar, cancel=stop.is_set)
     except SeasnakeError as exc:  # planning: nothing simulated
         bar.done()
         print(f"seasnake run: {exc}", file=sys.stderr)

@@ -380,7 +380,7 @@ def test_bad_mission_files_fail_with_field_names_and_leave_the_store_untouched(s
 def test_mission_with_a_missing_terrain_names_the_field_and_value(st, tmp_path):
     before = snapshot(st)
     for ref in ("0123456789ab", "terrain/nowhere.ply"):
-        with pytest.raises(StoreError, match=rf"terrain: no stored terrain with id {ref!r} and no file at {ref!r}"):
+        with pytest.raises(StoreError, match=rf"terrain: no stored terrain with id {ref!r} \(a mission in the store"):
             st.add_mission_text(GOOD + f"terrain: {ref}\n", "upload.yaml")
         with pytest.raises(StoreError, match="terrain"):
             st.add_mission(spec(ref))
@@ -389,19 +389,28 @@ def test_mission_with_a_missing_terrain_names_the_field_and_value(st, tmp_path):
     with pytest.raises(StoreError, match="no stored terrain with id 'gone'"):
         st.update_mission(m["id"], spec("gone"))
     assert st.get_mission(m["id"])["spec"] == spec()
-    # a file that exists and a stored id are both accepted
+    # a stored id is accepted; a file is not, and it is refused as a missing one is (issue 11:
+    # the message does not tell whether a path exists)
     mesh = tmp_path / "local.stl"
     mesh.write_bytes(box_stl())
-    assert st.add_mission(spec(str(mesh)))["terrain"] == str(mesh)
+    with pytest.raises(StoreError) as there:
+        st.add_mission(spec(str(mesh)))
+    with pytest.raises(StoreError) as nowhere:
+        st.add_mission(spec(str(tmp_path / "nowhere.stl")))
+    assert str(there.value).replace(str(mesh), "X") == str(nowhere.value).replace(str(tmp_path / "nowhere.stl"), "X")
+    assert [x["id"] for x in st.list_missions()] == [m["id"]]
     tid = st.add_terrain(box_stl(), "b.stl")["id"]
     assert st.add_mission_text(GOOD + f"terrain: {tid}\n", "ok.yaml")["terrain"] == tid
 
 
-def test_relative_terrain_paths_are_tried_against_the_terrain_dirs(tmp_path):
+def test_relative_terrain_paths_are_no_longer_tried_against_the_terrain_dirs(tmp_path):
+    """``terrain_dirs`` is ignored: a kept mission names a stored terrain by its id (the server's
+    StoreResolver maps the seeded examples' ``terrain/steep_wall.ply`` to the stored id first)."""
     with Store(tmp_path / "data", terrain_dirs=[REPO]) as s:
-        assert s.add_mission(spec("terrain/steep_wall.ply"))["terrain"] == "terrain/steep_wall.ply"
-        with pytest.raises(StoreError, match="terrain/none.ply"):
-            s.add_mission(spec("terrain/none.ply"))
+        for ref in ("terrain/steep_wall.ply", "terrain/none.ply"):
+            with pytest.raises(StoreError, match=f"no stored terrain with id '{ref}'"):
+                s.add_mission(spec(ref))
+        assert s.list_missions() == []
 
 
 def test_add_mission_text_round_trip(st):

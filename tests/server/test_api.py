@@ -248,7 +248,8 @@ def test_bad_missions_name_the_field_and_change_nothing(client):
     assert yaml_err.status_code == 400 and problem_paths(yaml_err) == ["<yaml>"]
     missing = client.post("/api/missions", content=joystick_yaml(2.0, terrain="abcdefabcdef"),
                           headers={"content-type": "application/x-yaml"})
-    assert missing.status_code == 400 and "terrain" in missing.json()["detail"]["message"]
+    # a reference to no stored terrain: 422 naming the field (mission.resolve.StoreResolver)
+    assert missing.status_code == 422 and problem_paths(missing) == ["terrain"]
     assert client.post("/api/missions", content=b"{", headers={"content-type": "application/json"}).status_code == 400
     assert client.post("/api/missions", content=b"x", headers={"content-type": "image/png"}).status_code == 415
     assert client.get("/api/missions").json() == before

@@ -19,7 +19,6 @@ Determinism: all randomness (current, sensor noise, planner) comes from the miss
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -31,16 +30,16 @@ import pinocchio as pin
 
 from seasnake.errors import SeasnakeError
 from seasnake.guidance.errors import GuidanceError
+from seasnake.mission import bounds
 from seasnake.mission.power import EnergyBudget, battery_warning, energy_budget, power_assumptions
 from seasnake.mission.recording import COLUMNS, Event, Recording
 from seasnake.mission.spec import MissionSpec, Pose
 from seasnake.physics.current import CurrentParams
-from seasnake.physics.simulator import Plant, State
+from seasnake.physics.simulator import DEFAULT_CONTROL_DT_S, Plant, State
 from seasnake.robot import build_model, eely500
 from seasnake.robot.model import RobotModel
-from seasnake.robot.spec import load_robot
 from seasnake.sim.guard import STEP_FAILURES, LoopGuard
-from seasnake.world.terrain import Terrain, load_terrain_file
+from seasnake.world.terrain import Terrain
 
 REPO_DIR = Path(__file__).resolve().parents[3]
 
@@ -137,21 +136,13 @@ class World:
 
 
 def resolve_terrain(spec: MissionSpec, base_dir: Path | None = None) -> World:
-    """The World of a mission that names a terrain file: relative paths are tried against
-    ``base_dir`` (the mission file's folder), the current folder and the repository (the
-    bundled examples); a ``<mesh>.json`` beside the mesh is read as its sidecar."""
-    if spec.terrain is None:
-        return World()
-    cands = [Path(spec.terrain)]
-    if not cands[0].is_absolute():
-        cands = [d / spec.terrain for d in (base_dir, Path.cwd(), REPO_DIR) if d is not None]
-    path = next((p for p in cands if p.is_file()), None)
-    if path is None:
-        raise MissionRunError(f"terrain: file {spec.terrain!r} not found (looked in {', '.join(str(c.parent) for c in cands)})")
-    terrain = load_terrain_file(path, up=spec.terrain_up)
-    side = path.with_suffix(".json")
-    sidecar = json.loads(side.read_text()) if side.is_file() else None
-    return World(terrain, sidecar, str(path))
+    """The World of a mission that names a terrain file, as the CLI resolves it
+    (``mission.resolve.FileResolver(base_dir)``: relative paths tried against ``base_dir``, the
+    mission file's folder, then the current folder and the repository; a ``<mesh>.json``
+    beside the mesh is read as its sidecar). The server resolves stored terrains instead."""
+    from seasnake.mission.resolve import FileResolver
+
+    return FileResolver(base_dir).world(spec)
 
 
 # --------------------------------------------------------------------------------------------
@@ -290,11 +281,35 @@ PLANNERS: dict[str, Callable] = {
 }
 
 
-def plan_mission(spec: MissionSpec, world: World, robot: RobotModel) -> MissionPlan:
+def check_plan_bounds(segments, robot: RobotModel, settings: RunnerSettings, dt: float) -> None:
+    """The bounds of ``mission.bounds`` on the planned durations (the spec could only estimate
+    patterns whose size the terrain gives): MissionRunError naming the segment when one lasts
+    more than MAX_SEGMENT_DURATION_S, when the sum passes MAX_MISSION_DURATION_S, or when the
+    run's memory estimate for this robot and record period passes MAX_RUN_MEMORY_BYTES."""
+    total = 0.0
+    for ps in segments:
+        total += ps.duration_s
+        if ps.duration_s > bounds.MAX_SEGMENT_DURATION_S:
+            raise MissionRunError(f"{ps.name}: planned to take {bounds.fmt_duration(ps.duration_s)} of simulated time, "
+                                  f"over the limit of {bounds.fmt_duration(bounds.MAX_SEGMENT_DURATION_S)} per segment")
+        if total > bounds.MAX_MISSION_DURATION_S:
+            raise MissionRunError(f"{ps.name}: the mission is planned to take {bounds.fmt_duration(total)} of simulated "
+                                  f"time up to this segment, over the limit of {bounds.fmt_duration(bounds.MAX_MISSION_DURATION_S)}")
+    floats = bounds.control_row_floats(robot.nq, robot.nv, robot.spec.n_thrusters, robot.n_joints)
+    mem = bounds.run_memory_bytes(total, control_floats=floats, control_dt_s=dt, record_period_s=settings.record_period_s,
+                                  n_segments=len(segments))
+    if mem > bounds.MAX_RUN_MEMORY_BYTES:
+        raise MissionRunError(f"segments: a run of {bounds.fmt_duration(total)} would hold about {mem / 2**30:.2f} GiB "
+                              f"({floats} floats per {dt:g} s control step, a recording row every "
+                              f"{settings.record_period_s:g} s), over the cap of {bounds.MAX_RUN_MEMORY_BYTES / 2**30:.0f} GiB")
+
+
+def plan_mission(spec: MissionSpec, world: World, robot: RobotModel, *, settings: RunnerSettings = RunnerSettings()) -> MissionPlan:
     """Plan every segment; raises GuidanceError / MissionRunError naming the segment. The
     mission's current is checked against the flight envelope of each segment's shape and
     headings (``mission.envelope_check``): beyond it a MissionRunError naming the segment, the
-    current and the limit; within 20% of it a warning in ``MissionPlan.warnings``."""
+    current and the limit; within 20% of it a warning in ``MissionPlan.warnings``. The planned
+    durations are checked against the mission bounds (``check_plan_bounds``)."""
     if any(i >= robot.spec.n_thrusters for i in spec.failed_thrusters):
         raise MissionRunError(f"failed_thrusters: {spec.failed_thrusters} names a thruster beyond 0..{robot.spec.n_thrusters - 1}")
     out = []
@@ -302,6 +317,7 @@ def plan_mission(spec: MissionSpec, world: World, robot: RobotModel) -> MissionP
         name = f"segments[{k}] ({seg.type})"
         duration, path, data = PLANNERS[seg.type](spec, seg, name, robot, world)
         out.append(PlannedSegment(k, seg.type, name, float(duration), path, data))
+    check_plan_bounds(out, robot, settings, DEFAULT_CONTROL_DT_S)
     from seasnake.mission.envelope_check import check_currents
 
     warnings = []
@@ -700,18 +716,13 @@ def _shape_schedule(spec: MissionSpec, robot: RobotModel) -> Callable[[float], n
 
 
 def load_robot_for(spec: MissionSpec, base_dir: Path | None = None) -> RobotModel:
-    """The mission's robot (the bundled EELY500 by default) with the mission's damping
-    profile, when it names one, in place of the robot file's."""
-    if spec.robot is None:
-        robot_spec = eely500()
-    else:
-        p = Path(spec.robot)
-        if not p.is_absolute() and base_dir is not None and (base_dir / p).is_file():
-            p = base_dir / p
-        if not p.is_file():
-            raise MissionRunError(f"robot: file {spec.robot!r} not found")
-        robot_spec = load_robot(p)
-    return build_model(robot_spec.with_hydrodynamics_profile(spec.hydrodynamics_profile))
+    """The mission's robot as the CLI resolves it (``mission.resolve.FileResolver``: the
+    bundled EELY500 by default, a bundled robot's name, or a robot file relative to
+    ``base_dir``) with the mission's damping profile, when it names one, in place of the
+    robot file's."""
+    from seasnake.mission.resolve import FileResolver
+
+    return FileResolver(base_dir).robot(spec)
 
 
 def run_mission(
@@ -720,19 +731,27 @@ def run_mission(
     world: World | None = None,
     base_dir: Path | None = None,
     robot: RobotModel | None = None,
+    resolver=None,
     progress: Callable[[Progress], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     settings: RunnerSettings = RunnerSettings(),
 ) -> RunResult:
-    """Plan and simulate ``spec``. world: the terrain (default: resolve ``spec.terrain`` as a
-    file, relative to ``base_dir``). progress: called about every 0.5 s of simulated time.
+    """Plan and simulate ``spec``. world, robot: the terrain and the robot model; when one is
+    not given, ``resolver`` (a ``mission.resolve.Resolver``, chosen by the caller: the CLI's
+    files or the server's store) makes it from ``spec``; without one, the CLI's
+    ``FileResolver(base_dir)`` (files relative to ``base_dir``). progress: called about every
+    0.5 s of simulated time.
     cancel: polled as often; True stops the run (status "cancelled", the data kept).
     Planning errors (GuidanceError, MissionRunError, TerrainError) are raised before any
     simulation; errors during the simulation end the run as "failed" with the reason."""
     wall0 = time.perf_counter()
-    robot = load_robot_for(spec, base_dir) if robot is None else robot
-    world = resolve_terrain(spec, base_dir) if world is None else world
-    plan = plan_mission(spec, world, robot)
+    if (robot is None or world is None) and resolver is None:
+        from seasnake.mission.resolve import FileResolver
+
+        resolver = FileResolver(base_dir)
+    robot = resolver.robot(spec) if robot is None else robot
+    world = resolver.world(spec) if world is None else world
+    plan = plan_mission(spec, world, robot, settings=settings)
     total = max(plan.duration_s, 1e-6)
     plant = Plant.create(robot, tuple(spec.failed_thrusters))
     seg_now = {"k": 0, "t0": 0.0, "done_nominal": 0.0}

@@ -26,6 +26,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from seasnake.errors import SeasnakeError
+from seasnake.mission import bounds as B
 
 MISSION_VERSION = 1
 
@@ -82,8 +83,19 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+# Bounds a mission must keep (issue 11; ``mission.bounds``): coordinates, lengths, durations,
+# list sizes as Field limits (in the JSON Schema), the estimated time of a segment and of the
+# mission and the memory estimate of a run as validators, each naming the field.
+Coordinate = Annotated[float, Field(ge=-B.MAX_COORDINATE_M, le=B.MAX_COORDINATE_M)]
+PointNED = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
+PointNE = Annotated[list[Coordinate], Field(min_length=2, max_length=2)]
+Length = Annotated[float, Field(le=B.MAX_LENGTH_M)]
+SegmentTime = Annotated[float, Field(le=B.MAX_SEGMENT_DURATION_S)]
+_BOUND = (f"at most {B.MAX_COORDINATE_M:g} m from the origin on each axis")
+
+
 class Pose(_Model):
-    position_ned_m: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 10.0], description="head position, NED, m")
+    position_ned_m: PointNED = Field(default_factory=lambda: [0.0, 0.0, 10.0], description=f"head position, NED, m; {_BOUND}")
     yaw_deg: float = Field(0.0, description="heading of the head, deg (0 = north, 90 = east)")
     pitch_deg: float = Field(0.0, ge=-90.0, le=90.0, description="head pitch, deg (positive nose up)")
     roll_deg: float = Field(0.0, ge=-180.0, le=180.0, description="head roll, deg")
@@ -93,7 +105,7 @@ Shape = Union[Literal["straight", "U"], Annotated[list[float], Field(min_length=
 
 
 class JointChange(_Model):
-    time_s: float = Field(..., ge=0.0, description="mission time of the change, s")
+    time_s: float = Field(..., ge=0.0, le=B.MAX_MISSION_DURATION_S, description="mission time of the change, s")
     shape: Shape = Field(..., description="'straight', 'U' or 8 joint angles in deg [pitch1, yaw1, ...]")
 
 
@@ -105,7 +117,7 @@ class GeodeticOrigin(_Model):
 
 class Current(_Model):
     speed_m_s: float = Field(0.0, ge=0.0, le=3.0, description="mean current speed, m/s (eq. 2.72)")
-    std_m_s: float = Field(0.0, ge=0.0, description="Gauss-Markov standard deviation, m/s (eq. 2.73)")
+    std_m_s: float = Field(0.0, ge=0.0, le=3.0, description="Gauss-Markov standard deviation, m/s (eq. 2.73)")
     time_constant_s: float = Field(300.0, gt=0.0, description="Gauss-Markov time constant 1/mu, s")
     direction_horizontal_deg: float = Field(0.0, description="direction the current flows to, deg (0 = north)")
     direction_vertical_deg: float = Field(0.0, ge=-90.0, le=90.0, description="downward inclination, deg")
@@ -114,18 +126,20 @@ class Current(_Model):
 class TransitSegment(_Model):
     type: Literal["transit"]
     goal: Pose = Field(..., description="head pose to reach in straight shape")
-    margin_m: float = Field(1.0, gt=0.0, description="clearance kept by the OMPL plan, m")
-    time_limit_s: float = Field(5.0, gt=0.0, description="planning time budget, s")
+    margin_m: Length = Field(1.0, gt=0.0, description="clearance kept by the OMPL plan, m")
+    time_limit_s: float = Field(5.0, gt=0.0, le=B.MAX_PLANNING_TIME_S, description="planning time budget, s")
     speed_m_s: float = Field(0.3, gt=0.0, le=1.0, description="cruise speed, m/s")
 
 
 class WaypointsSegment(_Model):
     type: Literal["waypoints"]
-    points_ned_m: Annotated[list[Vec3], Field(min_length=2)] = Field(..., description="waypoints, NED, m")
+    points_ned_m: Annotated[list[PointNED], Field(min_length=2, max_length=B.MAX_WAYPOINTS)] = Field(
+        ..., description=f"waypoints, NED, m; at most {B.MAX_WAYPOINTS}, {_BOUND}; the leg lengths over the speed "
+        f"count toward the mission's simulated time (at most {B.MAX_SEGMENT_DURATION_S:g} s per segment)")
     speed_m_s: float = Field(0.5, gt=0.0, le=1.0, description="cruise speed, m/s")
-    lookahead_m: float = Field(3.0, gt=0.0, description="LOS lookahead distance, m")
+    lookahead_m: Length = Field(3.0, gt=0.0, description="LOS lookahead distance, m")
     ilos_gain_per_s: float = Field(0.08, ge=0.0, description="integral LOS gain sigma, 1/s (0 = plain LOS)")
-    acceptance_radius_m: float = Field(3.0, gt=0.0, description="waypoint acceptance radius, m")
+    acceptance_radius_m: Length = Field(3.0, gt=0.0, description="waypoint acceptance radius, m")
 
     @field_validator("points_ned_m")
     @classmethod
@@ -135,37 +149,61 @@ class WaypointsSegment(_Model):
                 raise ValueError(f"waypoints {i - 1} and {i} coincide")
         return v
 
+    @model_validator(mode="after")
+    def _time(self):
+        return B.check_segment_time(self)
+
 
 class LawnmowerSegment(_Model):
     type: Literal["lawnmower"]
-    polygon_ne_m: Annotated[list[Vec2], Field(min_length=3)] = Field(..., description="convex area, north-east, m")
-    altitude_m: float = Field(3.0, gt=0.0, description="height above the seabed, m")
+    polygon_ne_m: Annotated[list[PointNE], Field(min_length=3, max_length=B.MAX_POLYGON_VERTICES)] = Field(
+        ..., description=f"convex area, north-east, m; at most {B.MAX_POLYGON_VERTICES} corners, {_BOUND}, "
+        f"at most {B.MAX_SURVEY_AREA_M2:g} m^2; its line length (area / line spacing) over the speed counts toward "
+        f"the mission's simulated time (at most {B.MAX_SEGMENT_DURATION_S:g} s per segment)")
+    altitude_m: Length = Field(3.0, gt=0.0, description="height above the seabed, m")
     overlap: float = Field(0.2, ge=0.0, lt=1.0, description="image overlap between lines, fraction")
     heading_deg: float | None = Field(None, description="line direction, deg; default along the longest edge")
     speed_m_s: float = Field(0.3, gt=0.0, le=1.0, description="survey speed, m/s")
 
+    @field_validator("polygon_ne_m")
+    @classmethod
+    def _area(cls, v):
+        area = B.polygon_area_m2(v)
+        if area > B.MAX_SURVEY_AREA_M2:
+            raise ValueError(f"the polygon's area is {area:.4g} m^2, over the limit of {B.MAX_SURVEY_AREA_M2:g} m^2")
+        return v
+
+    @model_validator(mode="after")
+    def _time(self):
+        return B.check_segment_time(self)
+
 
 class WallMappingSegment(_Model):
     type: Literal["wall_mapping"]
-    standoff_m: float = Field(2.5, gt=0.0, description="camera stand-off to the wall, m")
+    standoff_m: Length = Field(2.5, gt=0.0, description="camera stand-off to the wall, m")
     overlap: float = Field(0.2, ge=0.0, lt=1.0, description="image overlap between lines, fraction")
-    margin_top_m: float = Field(2.0, ge=0.0, description="region starts this far below the top, m")
-    margin_bottom_m: float = Field(2.0, ge=0.0, description="region ends this far above the seabed, m")
-    width_m: float = Field(30.0, gt=0.0, description="width of the region along the wall (middle), m")
+    margin_top_m: Length = Field(2.0, ge=0.0, description="region starts this far below the top, m")
+    margin_bottom_m: Length = Field(2.0, ge=0.0, description="region ends this far above the seabed, m")
+    width_m: float = Field(30.0, gt=0.0, le=B.MAX_WALL_WIDTH_M, description="width of the region along the wall (middle), m; "
+                           "the region's height comes from the terrain, its planned time is checked when planned")
     direction: Literal["descending", "ascending"] = "descending"
     speed_m_s: float = Field(0.25, gt=0.0, le=1.0, description="speed along the lines, m/s")
+
+    @model_validator(mode="after")
+    def _time(self):
+        return B.check_segment_time(self)
 
 
 class PipelineSegment(_Model):
     type: Literal["pipeline"]
-    height_above_top_m: float = Field(2.62, gt=0.0, description="middle link above the pipe top, m")
+    height_above_top_m: Length = Field(2.62, gt=0.0, description="middle link above the pipe top, m")
     speed_m_s: float = Field(0.1, gt=0.0, le=1.0, description="speed along the pipe, m/s")
     two_passes: bool = Field(True, description="return with the head on the other side")
 
 
 class JoystickCommand(_Model):
-    t_start_s: float = Field(..., ge=0.0, description="segment-relative start, s")
-    t_end_s: float = Field(..., gt=0.0, description="segment-relative end, s")
+    t_start_s: SegmentTime = Field(..., ge=0.0, description="segment-relative start, s")
+    t_end_s: SegmentTime = Field(..., gt=0.0, description="segment-relative end, s")
     surge: float = Field(0.0, ge=-1.0, le=1.0, description="normalised joystick, [-1, 1]")
     sway: float = Field(0.0, ge=-1.0, le=1.0)
     heave: float = Field(0.0, ge=-1.0, le=1.0)
@@ -180,8 +218,9 @@ class JoystickCommand(_Model):
 
 class JoystickSegment(_Model):
     type: Literal["joystick"]
-    duration_s: float = Field(..., gt=0.0, description="segment length, s")
-    schedule: list[JoystickCommand] = Field(default_factory=list, description="commands; zero outside them")
+    duration_s: SegmentTime = Field(..., gt=0.0, description=f"segment length, s (at most {B.MAX_SEGMENT_DURATION_S:g})")
+    schedule: list[JoystickCommand] = Field(default_factory=list, max_length=B.MAX_SCHEDULE_ENTRIES,
+                                            description=f"commands; zero outside them; at most {B.MAX_SCHEDULE_ENTRIES}")
 
 
 Segment = Annotated[
@@ -192,24 +231,37 @@ Segment = Annotated[
 
 class MissionSpec(_Model):
     version: Literal[1] = Field(..., description="mission file format version")
-    name: str = Field("mission", min_length=1, description="shown in the viewer and the store")
-    robot: str | None = Field(None, description="robot TOML file; default the bundled EELY500")
+    name: str = Field("mission", min_length=1, max_length=B.MAX_NAME_LENGTH, description="shown in the viewer and the store")
+    robot: str | None = Field(
+        None, max_length=B.MAX_REFERENCE_LENGTH,
+        description="a bundled robot's name ('eely500'), or (from the CLI only) a robot TOML file relative to the "
+        "mission file; default the bundled EELY500",
+    )
     hydrodynamics_profile: Literal["physical", "thesis_eq260"] | None = Field(
         None,
         description="damping profile of the robot's links; default the robot file's ('physical' for the "
         "EELY500). 'thesis_eq260' reproduces the thesis's dimensionally inconsistent eq. 2.60 only",
     )
-    terrain: str | None = Field(None, description="terrain mesh file (STL/PLY/OBJ/GLB) or stored terrain id")
+    terrain: str | None = Field(
+        None, max_length=B.MAX_REFERENCE_LENGTH,
+        description="the server: a stored terrain's id (or its name or file name, e.g. the seeded "
+        "'terrain/steep_wall.ply'); the CLI: a terrain mesh file (STL/PLY/OBJ/GLB) relative to the mission file",
+    )
     terrain_up: Literal["z_up", "ned", "y_up"] = Field("ned", description="axis convention of the terrain file")
     geodetic_origin: GeodeticOrigin | None = None
     start: Pose = Field(default_factory=Pose)
     body_shape: Shape = Field("straight", description="'straight', 'U' or 8 joint angles, deg")
-    joint_schedule: list[JointChange] = Field(default_factory=list, description="shape changes over the mission")
+    joint_schedule: list[JointChange] = Field(default_factory=list, max_length=B.MAX_SCHEDULE_ENTRIES,
+                                              description=f"shape changes over the mission; at most {B.MAX_SCHEDULE_ENTRIES}")
     current: Current = Field(default_factory=Current)
-    failed_thrusters: list[Annotated[int, Field(ge=0)]] = Field(default_factory=list, description="indices 0..11")
+    failed_thrusters: list[Annotated[int, Field(ge=0, le=255)]] = Field(default_factory=list, max_length=64,
+                                                                     description="indices 0..11")
     sensor_noise: bool = True
     seed: int = Field(0, ge=0, description="seeds current, sensors and planners: same seed, same run")
-    segments: Annotated[list[Segment], Field(min_length=1)]
+    segments: Annotated[list[Segment], Field(min_length=1, max_length=B.MAX_SEGMENTS)] = Field(
+        ..., description=f"at most {B.MAX_SEGMENTS}; their estimated simulated time (mission.bounds) at most "
+        f"{B.MAX_MISSION_DURATION_S:g} s in all, and the run's memory estimate at most "
+        f"{B.MAX_RUN_MEMORY_BYTES / 2**30:g} GiB")
 
     @field_validator("body_shape")
     @classmethod
@@ -224,6 +276,11 @@ class MissionSpec(_Model):
         if len(set(v)) != len(v):
             raise ValueError("a thruster is listed twice")
         return v
+
+    @field_validator("segments")
+    @classmethod
+    def _total_time(cls, v):
+        return B.check_segments(v)
 
 
 def _problems(exc: ValidationError) -> list[tuple[str, str, Any]]:

@@ -464,8 +464,8 @@ class Store:
 
     ``migrations`` is for tests of the migration machinery; ``terrain_cache_size`` is how many
     loaded terrains ``load_terrain`` keeps (meshes of millions of triangles are large).
-    ``terrain_dirs``: folders a mission's relative ``terrain`` path is also tried against (after
-    the current folder), e.g. the repository root for ``terrain/steep_wall.ply``.
+    ``terrain_dirs``: ignored (kept for older callers): since issue 11 a kept mission's
+    ``terrain`` is a stored terrain's id, never a file path.
     ``recover``: rebuild the index from the files on disk instead of refusing an unusable
     database (``mission.recovery``; what it did is in ``self.recovery``, else None).
     Use as a context manager or call ``close()``.
@@ -870,12 +870,14 @@ class Store:
     # -- missions ----------------------------------------------------------------------------
 
     def _check_terrain_ref(self, spec: MissionSpec, where: str) -> None:
+        """A kept mission names no terrain or a stored terrain by its id; never a file: the
+        value is only compared with the rows, so the error says nothing about any path
+        (``mission.resolve.StoreResolver.check`` maps a stored terrain's name to its id first)."""
         ref = spec.terrain
-        if ref is None or self.has_terrain(ref) or Path(ref).is_file():
+        if ref is None or self.has_terrain(ref):
             return
-        if not Path(ref).is_absolute() and any((d / ref).is_file() for d in self._terrain_dirs):
-            return
-        raise StoreError(f"{where}: terrain: no stored terrain with id {ref!r} and no file at {ref!r}")
+        raise StoreError(f"{where}: terrain: no stored terrain with id {ref!r} (a mission in the store names "
+                         "a stored terrain by its id)")
 
     def add_mission(self, spec: MissionSpec) -> dict:
         """Keep a validated mission. Its ``terrain`` must be None, a stored terrain id or an

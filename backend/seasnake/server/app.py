@@ -34,6 +34,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import seasnake
 from seasnake.errors import SeasnakeError
+from seasnake.mission.resolve import MissionRefError
 from seasnake.mission.spec import MissionError, cut
 from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
 from seasnake.server.origins import OriginGuard, OriginPolicy
@@ -138,6 +139,12 @@ def _install_handlers(app: FastAPI) -> None:
     @app.exception_handler(NotFoundError)
     async def _not_found(request: Request, exc: NotFoundError):
         return _error_response(404, exc, [(exc.kind, "not found", exc.id)])
+
+    @app.exception_handler(MissionRefError)
+    async def _reference(request: Request, exc: MissionRefError):
+        # terrain / robot naming no stored terrain or bundled robot (mission.resolve): the
+        # message echoes the value only, never a server path nor whether a path exists
+        return _error_response(422, exc, exc.problems)
 
     @app.exception_handler(ConflictError)
     async def _conflict(request: Request, exc: ConflictError):

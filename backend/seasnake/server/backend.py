@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from seasnake.mission.resolve import StoreResolver
 from seasnake.mission.spec import parse_mission
 from seasnake.mission.store import Store
 from seasnake.server.routers.runs import load_recording
@@ -64,7 +65,8 @@ class StoreBackend:
                         summary=run["summary"] or dict(rec.summary), label=f"{run['mission_name']} ({run_id})")
 
     def save_mission(self, doc: dict) -> str:
-        return self.store.add_mission(parse_mission(doc, "mission drawn in the viewer"))["id"]
+        spec = StoreResolver(self.store).check(parse_mission(doc, "mission drawn in the viewer"))  # as the API does
+        return self.store.add_mission(spec)["id"]
 
     def start_run(self, mission_id: str) -> str:
         run = self.store.create_run(mission_id)

@@ -31,6 +31,14 @@ Processes come from the ``forkserver`` context with the runner preloaded (a chil
 tens of milliseconds, from a clean single-threaded server, not from the uvicorn process), or
 from ``spawn`` (about 2 s of imports per run) if asked.
 
+What a child reads: the job names the terrain by the store's own file for the run's stored
+terrain id (``mission.resolve.StoreResolver`` resolved the mission's reference in the parent;
+a run whose mission names anything else fails to start) and the robot by a bundled name; no
+path from a mission reaches a child. Memory: a child may allocate ``memory_limit_bytes``
+(``RUN_MEMORY_LIMIT_BYTES``, or ``$SEASNAKE_RUN_MEMORY_LIMIT_MB``) beyond the address space it
+starts with (``limit_memory``: RLIMIT_AS); a run that needs more fails with "out of memory"
+and the limit, the server and the other runs carry on.
+
 Shutdown (``close``): queued runs stay queued, running children get the cancel flag and
 ``shutdown_grace_s`` to write what they have, then are terminated; their rows are left as they
 are, so the next Store open marks them ``interrupted`` (partial files are kept).
@@ -55,7 +63,7 @@ import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 from seasnake.errors import SeasnakeError
 from seasnake.mission.recording import plain_json
@@ -84,6 +92,69 @@ PRELOAD = ["seasnake.server.worker", "seasnake.mission.runner", "seasnake.missio
            "seasnake.mission.exports", "seasnake.mission.plots"]
 """Modules the fork server imports once (a failed import there is ignored, the child imports)."""
 
+RUN_MEMORY_LIMIT_BYTES = 4 * 2**30
+"""Address space a run child may allocate beyond what it starts with (the imported libraries'
+mappings, about 0.8 GB of mostly untouched virtual memory), bytes: 4 GiB. Measured on the
+2-core machine with every export and plot: the demo wall mapping (1664 s simulated) in a run
+child peaks at 0.42 GB resident, 0.38 GB of address space past its 0.79 GB start (0.48 GB
+resident through ``seasnake run``); the longest mission the bounds allow (``mission.bounds``:
+two 6 h joystick segments, 12 h) through ``seasnake run`` at 2.53 GB resident, 2.89 GB virtual,
+about 2.1 GB past its start; a 5039 s wall mapping at 0.65 GB resident (about 52 kB more per
+simulated second than the demo: 12 h of wall mapping would need about 2.5 GB). The limit
+leaves the longest legal run about twice what it needs."""
+
+MEMORY_LIMIT_ENV = "SEASNAKE_RUN_MEMORY_LIMIT_MB"
+"""When set, the default ``memory_limit_bytes`` in MiB instead (0: no limit)."""
+
+M_ARENA_MAX = -8  # glibc mallopt parameter
+
+
+def default_memory_limit() -> int | None:
+    """``$SEASNAKE_RUN_MEMORY_LIMIT_MB`` MiB when set (0: None, no limit), else
+    RUN_MEMORY_LIMIT_BYTES; WorkerError for a value that is not a whole number >= 0."""
+    env = os.environ.get(MEMORY_LIMIT_ENV)
+    if env is None or not env.strip():
+        return RUN_MEMORY_LIMIT_BYTES
+    if not env.strip().isdigit():
+        raise WorkerError(f"${MEMORY_LIMIT_ENV} must be a whole number of MiB (0: no limit), got {env!r}")
+    return int(env) * 2**20 or None
+
+
+def _address_space_bytes() -> int:
+    """This process's present virtual size (``/proc/self/statm``), bytes; 0 where unknown."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def limit_memory(extra_bytes: int | None) -> int | None:
+    """Limit this process's address space (RLIMIT_AS, soft and hard) to its present size plus
+    ``extra_bytes`` (None: no limit); returns the limit set, bytes. An allocation past it fails
+    (numpy raises MemoryError) instead of growing until the host's OOM killer picks a victim.
+    Also caps glibc's malloc arenas at 2 (each thread's arena reserves 64 MB of address space)."""
+    if extra_bytes is None:
+        return None
+    import resource
+
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None).mallopt(M_ARENA_MAX, 2)
+        except (OSError, AttributeError):
+            pass
+    limit = _address_space_bytes() + int(extra_bytes)
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    return limit
+
+
+def _size(n: int) -> str:
+    """``'4 GiB'``, ``'200 MiB'``."""
+    return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
+
 
 class WorkerError(SeasnakeError, RuntimeError):
     """The run worker refused an operation (closed, bad settings)."""
@@ -101,12 +172,12 @@ def _send(conn, msg: dict) -> None:
 
 
 def _world_of(job: dict, spec):
-    from seasnake.mission.runner import World, resolve_terrain
+    from seasnake.mission.runner import World
     from seasnake.world.terrain import load_terrain_file
 
     t = job.get("terrain")
-    if t is None:  # no terrain, or a mission naming a mesh file
-        return resolve_terrain(spec, REPO_DIR)
+    if t is None:  # the mission names no terrain (the parent refused any other reference)
+        return World()
     terrain = load_terrain_file(
         t["path"], t["filename"], up=t["up"], scale=t["scale"], max_triangles=t["max_triangles"]
     )
@@ -242,7 +313,9 @@ def child_main(job: dict, conn, cancel) -> None:
     _die_with_server(conn, done)
     _inject_test_fault()
     try:
-        from seasnake.mission.runner import load_robot_for, run_mission
+        limit_memory(job.get("memory_limit_bytes"))
+        from seasnake.mission.resolve import bundled_model
+        from seasnake.mission.runner import run_mission
         from seasnake.mission.spec import MissionSpec
 
         spec = MissionSpec.model_validate_json(job["spec"])
@@ -257,10 +330,9 @@ def child_main(job: dict, conn, cancel) -> None:
                              "segment": int(p.segment), "n_segments": int(p.n_segments)})
 
         try:
-            robot = load_robot_for(spec, REPO_DIR)
+            robot = bundled_model(spec)
             world = _world_of(job, spec)
-            result = run_mission(spec, world=world, base_dir=REPO_DIR, robot=robot, progress=progress,
-                                 cancel=cancel.is_set)
+            result = run_mission(spec, world=world, robot=robot, progress=progress, cancel=cancel.is_set)
         except SeasnakeError as exc:  # planning (GuidanceError, MissionRunError, TerrainError)
             _send(conn, {"type": "result", "status": "failed", "reason": f"planning: {exc}",
                          "last_good_time_s": None, "summary": None, "files": []})
@@ -289,6 +361,11 @@ def child_main(job: dict, conn, cancel) -> None:
         _send(conn, {"type": "result", "status": status, "reason": reason,
                      "last_good_time_s": float(result.last_good_time_s), "summary": plain_json(summary),
                      "files": files})
+    except MemoryError:  # past limit_memory: the arrays are freed as the stack unwinds
+        extra = job.get("memory_limit_bytes")
+        limit = f"the {_size(extra)} a run may allocate (${MEMORY_LIMIT_ENV})" if extra else "the memory there is"
+        _send(conn, {"type": "result", "status": "failed", "reason": f"out of memory: the run needed more than {limit}",
+                     "last_good_time_s": None, "summary": None, "files": []})
     except BaseException as exc:  # anything else: the run fails with the reason, never silently
         tb = traceback.format_exc(limit=6)
         _send(conn, {"type": "result", "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
@@ -387,6 +464,8 @@ class RunWorker:
     """Executes queued runs of ``store`` in child processes, at most ``max_workers`` at a time
     (default 1: this leaves a core for the API and the viewer on a 2-core machine).
     ``plots``: write the PNG plots of each run (about 2-3 s of matplotlib per run).
+    ``memory_limit_bytes``: address space a run child may allocate beyond what it starts with
+    (``limit_memory``; "default": ``default_memory_limit()``, None: no limit).
 
     ``start()`` launches the supervisor thread; ``submit(run_id)`` queues a run the store created;
     ``cancel(run_id)`` cancels a queued or running run; ``close()`` stops (see the module doc).
@@ -401,6 +480,7 @@ class RunWorker:
         cancel_grace_s: float = 10.0,
         shutdown_grace_s: float = 2.0,
         plots: bool = True,
+        memory_limit_bytes: int | None | Literal["default"] = "default",
     ):
         if not isinstance(max_workers, int) or max_workers < 1:
             raise WorkerError(f"max_workers must be an integer >= 1, got {max_workers!r}")
@@ -410,6 +490,11 @@ class RunWorker:
         self.cancel_grace_s = float(cancel_grace_s)
         self.shutdown_grace_s = float(shutdown_grace_s)
         self.plots = bool(plots)
+        if memory_limit_bytes == "default":
+            memory_limit_bytes = default_memory_limit()
+        if memory_limit_bytes is not None and (not isinstance(memory_limit_bytes, int) or memory_limit_bytes <= 0):
+            raise WorkerError(f"memory_limit_bytes must be a positive integer or None, got {memory_limit_bytes!r}")
+        self.memory_limit_bytes = memory_limit_bytes
         self._ctx = _context(start_method)
         self._queue: deque[str] = deque()
         self._active: dict[str, _Active] = {}
@@ -577,9 +662,12 @@ class RunWorker:
                 self._finish(run_id, "failed", error=f"could not start the run: {type(exc).__name__}: {exc}")
 
     def _job(self, run: dict) -> dict:
-        spec = run["spec"]
+        from seasnake.mission.resolve import StoreResolver
+
+        # a stored terrain id and a bundled robot, or MissionRefError (the run fails to start)
+        spec = StoreResolver(self.store).check(run["spec"])
         terrain = None
-        if spec.terrain is not None and self.store.has_terrain(spec.terrain):
+        if spec.terrain is not None:
             t = self.store.get_terrain(spec.terrain)
             s = t["stats"]
             terrain = {
@@ -600,6 +688,7 @@ class RunWorker:
         if run["status"] != "queued":
             raise ConflictError(f"run {run_id} is {run['status']}")
         job = self._job(run)
+        job["memory_limit_bytes"] = self.memory_limit_bytes
         self.store.start_run(run_id)
         recv, send = self._ctx.Pipe(duplex=False)
         cancel = CancelFlag(self._ctx)
@@ -669,8 +758,12 @@ class RunWorker:
                          last_good_time_s=a.last_progress.get("sim_time_s"))
         else:
             code = a.process.exitcode
+            hint = ""
+            if code is not None and code < 0 and self.memory_limit_bytes is not None:
+                hint = (f" (killed by signal {-code}; a run may allocate {_size(self.memory_limit_bytes)}, and a native "
+                        "library that cannot get memory may end this way)")
             self._finish(a.run_id, "failed",
-                         error=f"the worker process exited with code {code} before reporting a result",
+                         error=f"the worker process exited with code {code} before reporting a result{hint}",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
         self._release(a)
 

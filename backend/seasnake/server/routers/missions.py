@@ -11,6 +11,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel
 
+from seasnake.mission.resolve import StoreResolver
 from seasnake.mission.spec import (MissionError, MissionSpec, cut, dump_mission, json_schema, load_json, load_mission,
                                    parse_mission)
 from seasnake.mission.store import Store
@@ -116,13 +117,15 @@ def schema():
 @router.post("", response_model=MissionOut, status_code=201, openapi_extra=_BODY, summary="Create a mission")
 async def create_mission(request: Request, store: Store = Depends(get_store), settings: Settings = Depends(get_settings)):
     spec = await spec_from_request(request, settings.max_mission_bytes)
+    spec = await run_in_threadpool(StoreResolver(store).check, spec)  # 422 naming terrain / robot
     return await run_in_threadpool(lambda: mission_out(store.add_mission(spec)))
 
 
 @router.post("/validate", response_model=ValidationOut, openapi_extra=_BODY,
              summary="Validate a mission without saving it (400 with the problems if invalid)")
-async def validate_mission(request: Request, settings: Settings = Depends(get_settings)):
+async def validate_mission(request: Request, store: Store = Depends(get_store), settings: Settings = Depends(get_settings)):
     spec = await spec_from_request(request, settings.max_mission_bytes)
+    spec = await run_in_threadpool(StoreResolver(store).check, spec)
     return await run_in_threadpool(_validated, spec)
 
 
@@ -136,6 +139,7 @@ async def update_mission(mission_id: str, request: Request, store: Store = Depen
                          settings: Settings = Depends(get_settings)):
     await run_in_threadpool(store.get_mission, mission_id)  # 404 before a 400 for a missing mission
     spec = await spec_from_request(request, settings.max_mission_bytes)
+    spec = await run_in_threadpool(StoreResolver(store).check, spec)
     return await run_in_threadpool(lambda: mission_out(store.update_mission(mission_id, spec)))
 
 

@@ -16,6 +16,7 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict
 
 from seasnake.mission.recording import Recording
+from seasnake.mission.resolve import StoreResolver
 from seasnake.mission.store import Store
 from seasnake.server.routers.deps import api_error, get_store, get_worker, notify_viewer
 from seasnake.server.worker import RunWorker
@@ -65,6 +66,9 @@ def run_out(r: dict, *, files: list[str] | None = None, spec: bool = False) -> d
 
 @router.post("", response_model=RunOut, status_code=202, summary="Start a run of a mission (queued)")
 def start_run(body: RunStart, store: Store = Depends(get_store), worker: RunWorker = Depends(get_worker)):
+    # 404 for a missing mission; 422 naming terrain / robot for one that names no stored terrain
+    # or bundled robot (a mission kept before such references were refused)
+    StoreResolver(store).check(store.get_mission(body.mission_id)["spec"])
     r = store.create_run(body.mission_id)
     worker.submit(r["id"])
     return run_out(store.get_run(r["id"]))
