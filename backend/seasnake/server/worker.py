@@ -241,13 +241,16 @@ def _watch_server(fd: int, done: threading.Event) -> None:
             return
 
 
-def _die_with_server(conn, done: threading.Event) -> None:
-    """A process group of its own, the parent-death signal (Linux) and the pipe watchdog."""
+def _die_with_server(conn, done: threading.Event, death_signal: bool = True) -> None:
+    """A process group of its own, the parent-death signal (Linux; ``death_signal``: only
+    where the parent is the fork server: a spawned child's parent is the server's supervisor
+    thread, whose exit at shutdown must not kill the child before its grace) and the pipe
+    watchdog."""
     try:
         os.setpgid(0, 0)
     except OSError:
         pass
-    if sys.platform.startswith("linux"):
+    if death_signal and sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
@@ -310,7 +313,7 @@ def child_main(job: dict, conn, cancel) -> None:
     ``conn``: the sending end of a Pipe; ``cancel``: a CancelFlag (``is_set()``)."""
     out_dir = Path(job["out_dir"])
     done = threading.Event()
-    _die_with_server(conn, done)
+    _die_with_server(conn, done, bool(job.get("death_signal", True)))
     _inject_test_fault()
     try:
         limit_memory(job.get("memory_limit_bytes"))
@@ -681,7 +684,7 @@ class RunWorker:
             }
         return {"run_id": run["id"], "spec": spec.model_dump_json(), "terrain": terrain,
                 "out_dir": str(self.store.run_dir(run["id"])), "plots": self.plots,
-                "db_path": str(self.store.db_path)}
+                "db_path": str(self.store.db_path), "death_signal": self.start_method == "forkserver"}
 
     def _launch(self, run_id: str) -> None:
         run = self.store.get_run(run_id)
