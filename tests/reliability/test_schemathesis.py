@@ -22,11 +22,30 @@ from schemathesis.specs.openapi.checks import status_code_conformance  # noqa: E
 
 MAX_EXAMPLES = 20
 """Per operation and generation mode (positive, negative)."""
-BUDGET_S = 30.0
-"""Each of the two runs, on the 2-core machine (about 20 s each when it is not busy)."""
+BUDGET_S = 60.0
+"""Each of the two runs at most (a guard against a stall): on the idle 2-core machine they take
+about 10 s each; beside the other pytest-xdist worker, up to 3x that."""
 
 # under pytest-xdist (--dist loadgroup): the module's server runs in one worker
 pytestmark = pytest.mark.xdist_group("reliability_schemathesis")
+
+
+_LABELS = {"title", "description", "default", "examples"}
+
+
+def _plain_string(schema: dict) -> bool:
+    """A schema any string fits (nothing schema-breaking to send but another type)."""
+    if "anyOf" in schema:
+        return all(_plain_string(s) or s == {"type": "null"} for s in schema["anyOf"])
+    return schema.get("type") == "string" and set(schema) <= {"type"} | _LABELS
+
+
+def breakable(op) -> bool:
+    """Schema-breaking requests exist for ``op``: it has a body or a parameter with a type or
+    bounds (a path or query string takes any string: hypothesis would search in vain)."""
+    if list(op.body):
+        return True
+    return any(not _plain_string(p.definition.get("schema", {})) for p in op.iter_parameters())
 
 
 def test_schemathesis_finds_no_server_error_and_no_undocumented_status(server):
@@ -40,7 +59,10 @@ def test_schemathesis_finds_no_server_error_and_no_undocumented_status(server):
     no_negative: list[str] = []
     t0 = time.monotonic()
     for op in operations:
-        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
+        modes = (GenerationMode.POSITIVE, GenerationMode.NEGATIVE) if breakable(op) else (GenerationMode.POSITIVE,)
+        if not breakable(op):
+            no_negative.append(op.label)
+        for mode in modes:
 
             @settings(max_examples=MAX_EXAMPLES, deadline=None, database=None, derandomize=True,
                       phases=[Phase.explicit, Phase.generate], suppress_health_check=list(HealthCheck),
@@ -57,7 +79,7 @@ def test_schemathesis_finds_no_server_error_and_no_undocumented_status(server):
 
             try:
                 send()
-            except Unsatisfiable:  # negative mode, an operation with nothing to get wrong
+            except Unsatisfiable:  # negative mode: nothing found to get wrong after all
                 assert mode is GenerationMode.NEGATIVE, op.label
                 no_negative.append(op.label)
     elapsed = time.monotonic() - t0
