@@ -3,14 +3,32 @@
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from importlib import resources
 
 import pytest
 
-from seasnake.physics.simulator import Plant
-from seasnake.robot import build_model, eely500
-from seasnake.robot.spec import parse_robot
+# One BLAS (and OpenMP) thread per test process, set before numpy is first imported (here,
+# through seasnake) and inherited by the subprocesses the tests start. OpenBLAS otherwise keeps
+# a thread per core that spins while the simulation loop calls it on small matrices: the
+# wall-mapping mission with a failed thruster took the same 38 s on 1 or 2 threads but used
+# 76 s of CPU on 2, and under pytest-xdist (two workers on two cores) those threads take the
+# other worker's core.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from seasnake.physics.simulator import Plant  # noqa: E402
+from seasnake.robot import build_model, eely500  # noqa: E402
+from seasnake.robot.spec import parse_robot  # noqa: E402
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``long`` first, the rest in collection order (a stable sort). Under
+    pytest-xdist (--dist loadgroup, pyproject.toml) tests go to the workers in this order: a
+    test of minutes collected late would start when the other worker has little left and
+    then run alone. A long test moved here leaves its module: give it no module fixture."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
 @pytest.fixture(scope="session")

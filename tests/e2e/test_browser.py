@@ -37,6 +37,11 @@ import trimesh
 
 from seasnake.world.terrain import load_terrain_file
 
+# under pytest-xdist (--dist loadgroup) the whole module runs in one worker: its tests share one
+# browser and one ``seasnake serve`` (module fixtures), run in order, and write METRICS to one
+# artifacts/metrics.json
+pytestmark = pytest.mark.xdist_group("e2e_browser")
+
 CHROMIUM = shutil.which("chromium")
 NO_CHROMIUM = "Debian chromium not installed (apt-get install chromium); the browser tests need it"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
@@ -107,6 +112,7 @@ class Server:
     proc: subprocess.Popen
     log_path: Path
     data_dir: Path
+    viewer_port: int = 0
     viewer_url: str = ""
     times: dict[str, float] = field(default_factory=dict)
 
@@ -122,9 +128,14 @@ class Server:
             raise AssertionError(f"GET {path}: HTTP {exc.code}: {exc.read()[:2000]!r}") from None
 
 
-def start_server(tmp: Path, page) -> Server:
-    """``seasnake serve`` as a subprocess; ``page`` polls ``/`` until the first load. The
-    caller stops it (``stop_server``) whatever happens; here it is stopped on any failure."""
+PORT_TRIES = 3
+"""Starts of ``seasnake serve`` on new free ports when the ones picked were taken meanwhile
+(another test process, e.g. a pytest-xdist worker, may bind a port between the pick and the
+server's bind)."""
+
+
+def launch_server(tmp: Path) -> tuple[Server, float]:
+    """``seasnake serve`` started on two free loopback ports; (server, perf_counter at start)."""
     port = free_port()
     viewer_port = free_port()
     while viewer_port == port:
@@ -137,11 +148,24 @@ def start_server(tmp: Path, page) -> Server:
         t0 = time.perf_counter()
         # unbuffered: the log is read while the server runs
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    srv = Server(base=f"http://127.0.0.1:{port}", proc=proc, log_path=log_path, data_dir=data)
+    srv = Server(base=f"http://127.0.0.1:{port}", proc=proc, log_path=log_path, data_dir=data, viewer_port=viewer_port)
+    return srv, t0
+
+
+def start_server(tmp: Path, page) -> Server:
+    """``seasnake serve`` as a subprocess; ``page`` polls ``/`` until the first load. The
+    caller stops it (``stop_server``) whatever happens; here it is stopped on any failure."""
+    srv, t0 = launch_server(tmp)
+    tries = 1
     try:
         while True:
-            if proc.poll() is not None:
-                raise AssertionError(f"seasnake serve exited with code {proc.returncode}:\n{srv.log()}")
+            if srv.proc.poll() is not None:
+                if tries < PORT_TRIES and "already in use" in srv.log():
+                    # a port was taken between the pick and the bind: again on other ports
+                    tries += 1
+                    srv, t0 = launch_server(tmp)
+                    continue
+                raise AssertionError(f"seasnake serve exited with code {srv.proc.returncode}:\n{srv.log()}")
             if time.perf_counter() - t0 > START_TIMEOUT_S:
                 raise AssertionError(f"no page at {srv.base}/ after {START_TIMEOUT_S} s:\n{srv.log()}")
             try:
@@ -160,7 +184,7 @@ def start_server(tmp: Path, page) -> Server:
         health = srv.get("/api/health")
         assert health["status"] == "ok", health
         viewer = srv.get("/api/viewer")
-        assert viewer["enabled"] and viewer["port"] == viewer_port, viewer
+        assert viewer["enabled"] and viewer["port"] == srv.viewer_port, viewer
         srv.viewer_url = viewer["url"]
     except BaseException:
         stop_server(srv)

@@ -102,6 +102,7 @@ def test_seabed_lawnmower_tracks_its_lines(robot):
     assert s["distance_m"] > 150.0  # four 40 m lines and the steps between them
 
 
+@pytest.mark.long  # the suite's longest test: started first under pytest-xdist
 def test_wall_mapping_with_current_and_failed_thruster_meets_check_2(robot):
     """Check 2, degraded (issue 10): the demo mission with thruster 7 failed and a constant
     0.2 m/s current ACROSS the wall, toward it (east: the wall faces west), flown through the

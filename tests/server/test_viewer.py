@@ -27,6 +27,11 @@ from seasnake.server import scene as S
 from seasnake.server.viewer import Playback, RunProgress, Viewer, ViewerBackend, ViewerError
 from seasnake.world.terrain import load_terrain_file
 
+# under pytest-xdist (--dist loadgroup) the whole module runs in one worker: the browser tests
+# share one browser, viewer and page (module fixtures) and run in order (the save, reorder and
+# play tests need the state the click and slider tests leave)
+pytestmark = pytest.mark.xdist_group("viewer_browser")
+
 CHROMIUM = shutil.which("chromium")
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Debian chromium not installed (apt-get install chromium)")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
@@ -90,12 +95,6 @@ class MemoryBackend:
         return RunProgress("done", 1.0)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def backend():
     return MemoryBackend()
@@ -103,7 +102,8 @@ def backend():
 
 @pytest.fixture(scope="module")
 def viewer(backend):
-    v = Viewer(backend, build_model(eely500()), port=free_port(), display_face_cap=DISPLAY_CAP).start()
+    # port 0: viser binds a free port itself (a port picked beforehand could be taken meanwhile)
+    v = Viewer(backend, build_model(eely500()), port=0, display_face_cap=DISPLAY_CAP).start()
     yield v
     v.stop()
 

@@ -15,6 +15,9 @@ WAYPOINTS = np.array([[0.0, 0.0, 20.0], [60.0, 0.0, 20.0], [60.0, 60.0, 20.0], [
 CURRENT = CurrentParams(mean_speed_m_s=0.2, beta_rad=np.pi / 2)  # toward east: across legs 0 and 2
 LOOKAHEAD, SPEED = 3.0, 0.5
 
+# both tests read the two runs of one module fixture: one pytest-xdist worker makes them once
+pytestmark = pytest.mark.xdist_group("sim_guided")
+
 
 @pytest.fixture(scope="module")
 def runs(robot):
