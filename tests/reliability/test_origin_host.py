@@ -175,7 +175,11 @@ class ViserClient:
                     return m
 
     def upload_button(self) -> str:
+        """The upload control's id, once the server has enabled it (after its cap is in place)."""
         m = self.until(lambda m: m["type"] == "GuiUploadButtonMessage" and m["props"]["label"] == "Upload terrain")
+        if m["props"].get("disabled"):
+            self.until(lambda u: u["type"] == "GuiUpdateMessage" and u.get("uuid") == m["uuid"]
+                       and u["updates"].get("disabled") is False)
         return m["uuid"]
 
     def start_upload(self, button: str, name: str, size: int, parts: int) -> str:

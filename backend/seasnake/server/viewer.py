@@ -632,7 +632,11 @@ class _Client:
             self.g_terrain = gui.add_dropdown("Terrain", (NO_TERRAIN,))
             self.g_terrain_info = gui.add_markdown("")
             self.g_refresh = gui.add_button("Refresh lists")
-            self.g_upload = gui.add_upload_button("Upload terrain", mime_type="*/*")
+            # disabled until its cap is in place (``_cap_uploads`` enables it): a client could
+            # otherwise start an upload in the moment between the button and the cap
+            self.g_upload = gui.add_upload_button("Upload terrain", mime_type="*/*", disabled=True)
+            self.g_upload.on_upload(self._on_upload)
+            self._cap_uploads()
             self.g_click = gui.add_checkbox("Click adds waypoints", True)
             self.g_pattern = gui.add_dropdown("Pattern", tuple(PATTERNS))
             self.g_mode = gui.add_dropdown("Offset mode", tuple(OFFSET_MODES))
@@ -665,8 +669,6 @@ class _Client:
 
         self.g_terrain.on_update(self._guard(lambda e: self.select_terrain(self.terrain_options.get(e.target.value))))
         self.g_refresh.on_click(lambda e: self.refresh_lists())
-        self.g_upload.on_upload(self._on_upload)
-        self._cap_uploads()
         self.g_pattern.on_update(lambda e: self._redraw_waypoints())
         self.g_selected.on_update(self._guard(lambda e: self._redraw_waypoints()))
         self.g_edit.on_click(lambda e: self._edit(e.target.value))
@@ -820,6 +822,7 @@ class _Client:
 
         iface.register_handler(FileTransferStartUpload, on_start)
         iface.register_handler(FileTransferPart, on_part)
+        self.g_upload.disabled = False
 
     def _refuse_upload(self, problem: str) -> None:
         log.warning("viewer: upload refused: %s", problem)
