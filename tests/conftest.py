@@ -25,9 +25,10 @@ from seasnake.robot.spec import parse_robot  # noqa: E402
 
 def pytest_collection_modifyitems(config, items):
     """Tests marked ``long`` first, the rest in collection order (a stable sort). Under
-    pytest-xdist (--dist loadgroup, pyproject.toml) tests go to the workers in this order: a
-    test of minutes collected late would start when the other worker has little left and
-    then run alone. A long test moved here leaves its module: give it no module fixture."""
+    pytest-xdist (--dist loadgroup, pyproject.toml) the xdist_groups of several tests go to the
+    workers first (largest first), then single tests in this order: a test of minutes
+    collected late would start when the other worker has little left and then run alone. A
+    long test moved here leaves its module: give it no module fixture."""
     items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
