@@ -31,3 +31,21 @@ def test_heading_follows_the_legs_and_turns_smoothly_at_corners():
     # yaw changes by at most 90 deg over the window: no step
     yaw = [np.arctan2(*track.attitude(t)[[1, 0], 0]) for t in np.linspace(50, 90, 400)]
     assert np.max(np.abs(np.diff(np.unwrap(yaw)))) < np.radians(2.0)
+
+
+def test_arc_lengths_computed_once_and_read_only():
+    """``at`` runs every control step: the arc lengths are computed at construction (the
+    reference's cost does not grow with the waypoint count) and cannot be changed afterwards."""
+    rng = np.random.default_rng(5)
+    P = np.cumsum(rng.normal(size=(2000, 3)), axis=0)
+    tr = PolylineTrajectory(P, 0.3)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    np.testing.assert_array_equal(tr.cumulative_m, cum)
+    with pytest.raises(ValueError):
+        tr.cumulative_m[1] = 0.0
+    for t in rng.uniform(0, tr.duration_s, 50):
+        s = 0.3 * t
+        k = int(np.searchsorted(cum, s, side="right") - 1)
+        p, v = tr.at(t)
+        np.testing.assert_allclose(p, P[k] + (P[k + 1] - P[k]) * (s - cum[k]) / (cum[k + 1] - cum[k]), atol=1e-9)
+        assert abs(np.linalg.norm(v) - 0.3) < 1e-12

@@ -3,7 +3,7 @@ inspection patterns (wall lines, pipeline track) hand to the pose controller."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +17,7 @@ class PolylineTrajectory:
     points_n: np.ndarray
     speed_m_s: float
     segment: str = "trajectory"
+    _cum: np.ndarray = field(init=False, repr=False, compare=False)  # (K,) arc length at each point, m
 
     def __post_init__(self):
         P = np.asarray(self.points_n, float)
@@ -27,10 +28,16 @@ class PolylineTrajectory:
         if not (np.isfinite(self.speed_m_s) and self.speed_m_s > 0):
             raise GuidanceError(self.segment, "speed_m_s", self.speed_m_s, "must be > 0")
         object.__setattr__(self, "points_n", P)
+        # computed once: ``at`` runs every control step, and recomputing made its cost grow
+        # with the number of waypoints
+        object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]))
 
     @property
     def cumulative_m(self) -> np.ndarray:
-        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points_n, axis=0), axis=1))])
+        """(K,) m: arc length at each waypoint (read-only view)."""
+        view = self._cum.view()
+        view.flags.writeable = False
+        return view
 
     @property
     def length_m(self) -> float:
@@ -43,7 +50,7 @@ class PolylineTrajectory:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(p_n (3,) m, v_n (3,) m/s) at time t s (held at the end, v = 0, after the last point)."""
         s = self.speed_m_s * max(t, 0.0)
-        cum = self.cumulative_m
+        cum = self._cum
         if s >= cum[-1]:
             return self.points_n[-1].copy(), np.zeros(3)
         k = int(np.searchsorted(cum, s, side="right") - 1)

@@ -95,10 +95,13 @@ def _quat(R: np.ndarray) -> np.ndarray:
 def along_wall_rotation(axis_n: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of a link running along a wall: x the horizontal tangent (down x the
     wall-facing axis), z down. For a wall to the east (axis +e) x points north."""
-    down = np.array([0.0, 0.0, 1.0])
-    x = np.cross(down, -np.asarray(axis_n, float))
+    # down x (-axis) and down x x written out (np.cross costs ~15 us on 3-vectors): the same
+    # products as np.cross, signed zeros included, and the same norm, so bit-identical results
+    b0, b1, b2 = -float(axis_n[0]), -float(axis_n[1]), -float(axis_n[2])
+    x = np.array([0.0 * b2 - 1.0 * b1, 1.0 * b0 - 0.0 * b2, 0.0 * b1 - 0.0 * b0])
     x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(down, x), down])
+    x0, x1, x2 = x
+    return np.array([[x0, 0.0 * x2 - 1.0 * x1, 0.0], [x1, 1.0 * x0 - 0.0 * x2, 0.0], [x2, 0.0 * x1 - 0.0 * x0, 1.0]])
 
 
 def camera_pose(q: np.ndarray, cam_offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
