@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from seasnake.robot.spec import RobotSpec
+from seasnake.robot.spec import HYDRO_PROFILES, RobotSpec
 
 
 def added_mass_matrix(rho: float, radius: float, length: float, mass: float, surge_ratio: float) -> np.ndarray:
@@ -189,7 +189,10 @@ class LinkHydro:
     def from_spec(spec: RobotSpec, profile: str | None = None) -> "LinkHydro":
         """The spec's links under ``profile`` (default: the one the robot file selects)."""
         g, h, env = spec.geometry, spec.hydrodynamics, spec.environment
-        profile = h.profile if profile is None else h.with_profile(profile).profile
+        if profile is None:
+            profile = h.profile
+        elif profile not in HYDRO_PROFILES:
+            raise ValueError(f"hydrodynamics profile must be one of {list(HYDRO_PROFILES)}, got {profile!r}")
         rho, r = env.water_density_kg_m3, g.radius_m
         lengths = np.asarray(g.link_lengths_m)
         n = len(lengths)
