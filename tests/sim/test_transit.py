@@ -7,7 +7,8 @@ import pytest
 from seasnake.physics.simulator import Plant
 from seasnake.sim.transit import run_transit, thin_path
 from seasnake.world.collision import TerrainCollider
-from seasnake.world.planning import box_scene, pose_to_configuration
+from seasnake.bench.planning import box_scene
+from seasnake.world.planning import pose_to_configuration
 
 
 @pytest.fixture(scope="module")

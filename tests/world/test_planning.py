@@ -11,13 +11,13 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 import seasnake.world.planning as planning
+from seasnake.bench.planning import box_scene
 from seasnake.robot import build_model, eely500
 from seasnake.world.collision import TerrainCollider
 from seasnake.world.planning import (
     InvalidEndpointError,
     NoPathError,
     PlanningRequestError,
-    box_scene,
     head_quaternion,
     plan_transit,
     pose_to_configuration,

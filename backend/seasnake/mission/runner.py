@@ -34,14 +34,12 @@ from seasnake.mission import bounds
 from seasnake.mission.power import EnergyBudget, battery_warning, energy_budget, power_assumptions
 from seasnake.mission.recording import COLUMNS, Event, Recording
 from seasnake.mission.spec import MissionSpec, Pose
+from seasnake.paths import REPO_DIR
 from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import DEFAULT_CONTROL_DT_S, Plant, State
-from seasnake.robot import build_model, eely500
 from seasnake.robot.model import RobotModel
 from seasnake.sim.guard import STEP_FAILURES, LoopGuard
 from seasnake.world.terrain import Terrain
-
-REPO_DIR = Path(__file__).resolve().parents[3]
 
 
 class MissionRunError(SeasnakeError, ValueError):
@@ -989,29 +987,3 @@ def summarise(
         "wall_time_s": wall_s,
         "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
     }
-
-
-def bench(repeats: int = 3) -> dict[str, float]:
-    """Whole-mission speed through the runner (planning, simulation, monitoring, recording):
-    a 112 s thesis joystick case, and a 25 m waypoint leg over the pipeline terrain with the
-    clearance monitored every 0.5 s. Medians over ``repeats``; real-time factor = simulated
-    time / wall time."""
-    import statistics
-
-    from seasnake.mission.spec import load_mission, parse_mission
-
-    robot = build_model(eely500())
-    joy = load_mission(REPO_DIR / "missions" / "thesis_straight_surge.yaml")
-    wp = parse_mission({
-        "version": 1, "terrain": "terrain/pipeline.ply", "start": {"position_ned_m": [-20.0, -5.0, 16.0]},
-        "segments": [{"type": "waypoints", "points_ned_m": [[-20, -5, 16], [5, -5, 16]], "speed_m_s": 0.5}],
-    })
-    world = resolve_terrain(wp, REPO_DIR)
-    out = {}
-    for key, spec, w in (("joystick", joy, None), ("waypoints_terrain", wp, world)):
-        rtf = []
-        for _ in range(repeats):
-            res = run_mission(spec, robot=robot, world=w)
-            rtf.append(res.summary["real_time_factor"])
-        out[f"mission_{key}_real_time_factor"] = statistics.median(rtf)
-    return out
