@@ -13,10 +13,10 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from seasnake.control.allocation import allocate_bounded, attainable_scale
-from seasnake.control.joint import JointGains, joint_pd
-from seasnake.control.pose import PoseGains, PosePIDState, pose_error_body, pose_pid, quat_to_R
-from seasnake.errors import SeasnakeError
+from seasnake.control.allocation import attainable_scale
+from seasnake.control.joint import JointGains
+from seasnake.control.pose import PoseGains, quat_to_R
+from seasnake.errors import NonFiniteError, SeasnakeError
 from seasnake.guidance.trajectory import PolylineTrajectory
 from seasnake.guidance.wall_follow import (
     WallFollowParams,
@@ -25,9 +25,10 @@ from seasnake.guidance.wall_follow import (
     facing_attitude,
     wall_follow_update,
 )
-from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
-from seasnake.physics.simulator import Plant
-from seasnake.sim.guard import LoopGuard, guarded_step
+from seasnake.physics.current import CurrentParams
+from seasnake.physics.simulator import Plant, State
+from seasnake.sim import inspection_law as law
+from seasnake.sim.guard import LoopGuard
 from seasnake.world.collision import TerrainCollider
 from seasnake.world.coverage import CameraModel, CoverageMap
 from seasnake.world.raycast import RayCaster
@@ -92,6 +93,9 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return np.array([qq.w, qq.x, qq.y, qq.z])
 
 
+_ZERO3 = np.zeros(3)
+
+
 def along_wall_rotation(axis_n: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of a link running along a wall: x the horizontal tangent (down x the
     wall-facing axis), z down. For a wall to the east (axis +e) x points north."""
@@ -110,6 +114,76 @@ def camera_pose(q: np.ndarray, cam_offset: np.ndarray) -> tuple[np.ndarray, np.n
     return R, q[:3] + R @ cam_offset
 
 
+class _ReferenceSampler:
+    """The pattern's references at a block of reference times, into buffers of ``size`` rows:
+    P, V (size, 3) position and velocity (``trajectory.at``), R (size, 3, 3) the control link's
+    rotation (``settings.attitude_ref``, identity without one). Compiled for the trajectory
+    types the missions fly (inspection_law), a Python loop for any other callable."""
+
+    def __init__(self, trajectory, attitude_ref, size: int):
+        from seasnake.guidance.trajectory import BodyTrack
+        from seasnake.sim.pipeline import UTurnFirstPass, UTurnReference
+
+        self.P, self.V = np.zeros((size, 3)), np.zeros((size, 3))
+        self.R = np.zeros((size, 3, 3))
+        self.R[:] = np.eye(3)
+        self._fill = None
+        tr = trajectory
+        owns = lambda obj: attitude_ref is not None and attitude_ref == getattr(obj, "attitude", None)  # noqa: E731
+        if isinstance(tr, PolylineTrajectory) and attitude_ref is None:
+            self._fill = lambda ts, n: law.polyline_sample(tr.points_n, tr._cum, tr.speed_m_s, ts, self.P[:n], self.V[:n])
+        elif isinstance(tr, BodyTrack) and owns(tr):
+            c, off = tr.camera, np.asarray(tr.offset_F, float)
+            self._fill = lambda ts, n: law.body_track_sample(
+                c.points_n, c._cum, c.speed_m_s, off, float(tr.window_s), ts, self.P[:n], self.V[:n], self.R[:n]
+            )
+        elif isinstance(tr, (UTurnReference, UTurnFirstPass)) and owns(tr):
+            u = tr if isinstance(tr, UTurnReference) else tr.ref
+            cap = math.inf if isinstance(tr, UTurnReference) else u.pass_s
+            self._fill = lambda ts, n: law.uturn_sample(
+                u._P, u._cum, float(u.speed_m_s), float(u.turn_s), float(u.tangent_window_m), cap, ts,
+                self.P[:n], self.V[:n], self.R[:n],
+            )
+        self._traj, self._att = trajectory, attitude_ref
+
+    def sample(self, ts: np.ndarray) -> None:
+        n = len(ts)
+        if self._fill is not None:
+            self._fill(ts, n)
+            return
+        for k, t in enumerate(ts):
+            self.P[k], self.V[k] = self._traj.at(float(t))
+            if self._att is not None:
+                self.R[k] = self._att(float(t))
+
+
+@dataclass(frozen=True)
+class _AimGate:
+    """When to re-run the head-camera solve: the sensed plane moved by more than
+    ``move_m`` at the sensor or turned by more than ``turn_rad`` since the last solve, or
+    ``period_s`` passed. The solve depends on the plane normal and the shape only, so an
+    unchanged plane gives (nearly) the same joints; solving at every range-fan sample cost
+    ~8% of the demo mission."""
+
+    move_m: float = 0.01
+    turn_rad: float = math.radians(0.5)
+    period_s: float = 1.0
+
+    def due(self, last, wf: WallFollowState, p_sensor: np.ndarray, t: float) -> bool:
+        if last is None:
+            return True
+        n0, off0, t0 = last
+        if t - t0 >= self.period_s - 1e-9:
+            return True
+        n = wf.normal_n
+        if float(n0 @ n) < math.cos(self.turn_rad):
+            return True
+        return abs((float(n @ p_sensor) - wf.plane_offset_m) - (float(n0 @ p_sensor) - off0)) > self.move_m
+
+
+AIM_GATE = _AimGate()
+
+
 def run_inspection(
     plant: Plant,
     trajectory: PolylineTrajectory,
@@ -123,50 +197,80 @@ def run_inspection(
 ) -> InspectionRun:
     """Fly the camera reference ``trajectory`` (camera positions) and measure the inspection.
     ``progress(t_ref)`` is called at each monitor sample with the pattern clock; a ``guard``
-    can stop the loop early (the result then ends at the stop, ``stop_reason`` set)."""
+    can stop the loop early (the result then ends at the stop, ``stop_reason`` set).
+
+    The control steps run compiled (``inspection_law.run_chunk``) between events, which stay
+    in Python: range-fan samples (wall following, camera re-aim), monitor samples (coverage,
+    clearance, true stand-off, the reference governor), guard polls."""
     robot = plant.robot
     spec = robot.spec
     dt = plant.dt
     pg = PoseGains.from_spec(spec.control)
     jg = JointGains.from_spec(spec.control)
-    weights = np.asarray(spec.control.allocation_weights)
+    weights = np.asarray(spec.control.allocation_weights, float)
     u_max, u_min, alive = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n, plant.thrusters.alive
     qd = np.asarray(settings.q_joints_d, float)
     cam_offset = np.asarray(spec.geometry.camera_position_m, float)
     rng = np.random.default_rng(settings.seed)
-    cur = CurrentState.initial(settings.current) if settings.current is not None else None
-    v_c = np.zeros(3)
     sensor_every = max(1, int(round(settings.sensor_period_s / dt)))
     monitor_every = max(1, int(round(settings.monitor_period_s / dt)))
+    chain, thr = plant._args, plant._thr_args
+    pid = np.stack([pg.kp, pg.ki, pg.kd]).astype(float)
+    alloc = (np.asarray(u_min, float), np.asarray(u_max, float), ~np.asarray(alive, bool), np.square(weights))
+    joint = np.array([jg.kp, jg.kd, jg.tau_max], float)
+    lim_p, lim_r = (math.inf, math.inf) if settings.error_limit is None else map(float, settings.error_limit)
+    cur = np.zeros(10)
+    if settings.current is not None:
+        c = settings.current
+        phi = math.exp(-dt / c.time_constant_s)
+        a, b = c.alpha_rad, c.beta_rad
+        cur[:] = [1.0, c.mean_speed_m_s, c.std_m_s, phi, math.sqrt(1.0 - phi * phi), c.min_speed_m_s, c.max_speed_m_s,
+                  math.cos(a) * math.cos(b), math.sin(b), math.sin(a) * math.cos(b)]
+    cur_speed = float(cur[1])
+    v_c = np.zeros(3)
+    no_normals = np.zeros(0)
 
     data = robot.model.createData()
     control_frame = None if settings.control_link == 1 else robot.link_frame_ids[settings.control_link - 1]
+    ctrl_body = -1 if control_frame is None else int(robot.link_joint_ids[settings.control_link - 1]) - 1
+    X_JL = pin.SE3.Identity() if control_frame is None else robot.X_JL[settings.control_link - 1]
+    R_JL, p_JL = np.array(X_JL.rotation), np.array(X_JL.translation)
 
     def _link_in_head(q):
         pin.framesForwardKinematics(robot.model, data, q)
         return data.oMi[1].actInv(data.oMf[control_frame])
 
     X_HF_d = pin.SE3.Identity() if control_frame is None else _link_in_head(robot.configuration(q_joints=qd))
+    if settings.attitude_ref is not None:
+        mode = law.MODE_ATTITUDE
+    else:
+        mode = law.MODE_ALONG_WALL if settings.body_along_wall else law.MODE_FACING
+    chunk_max = monitor_every
+    ref = _ReferenceSampler(trajectory, settings.attitude_ref, chunk_max)
+    A = np.zeros((chunk_max, 3))
+
+    def sample(ts: np.ndarray, wf: WallFollowState) -> None:
+        ref.sample(ts)
+        # the reference axis only where it is used: no attitude given, no sensed plane
+        if mode != law.MODE_ATTITUDE and (settings.wall is None or not wf.valid):
+            for k, t in enumerate(ts):
+                A[k] = settings.axis_ref(float(t))
+
+    def wall_args(wf: WallFollowState) -> tuple:
+        X = X_HF_d
+        if settings.wall is None or not wf.valid:
+            return False, _ZERO3, 0.0, 0.0, np.array(X.rotation), np.array(X.translation)
+        n = np.asarray(wf.normal_n, float)
+        return True, n, float(wf.plane_offset_m), float(settings.wall.standoff_m), np.array(X.rotation), np.array(X.translation)
 
     def head_target(t: float, wf: WallFollowState):
-        p_ref, v_ref = trajectory.at(t)
-        axis_ref = settings.axis_ref(t)
-        if settings.wall is not None:
-            p_cam, axis = camera_reference(settings.wall, wf, p_ref, axis_ref)
-        else:
-            p_cam, axis = p_ref, axis_ref
-        if settings.attitude_ref is not None:
-            R_H = np.asarray(settings.attitude_ref(t), float) @ X_HF_d.rotation.T
-            quat = _quat(R_H)
-        elif settings.body_along_wall:
-            # the control link runs along the wall (horizontal tangent), the head follows from the
-            # shape: a slender body is cheap to move along its axis, costly broadside
-            R_H = along_wall_rotation(axis) @ X_HF_d.rotation.T
-            quat = _quat(R_H)
-        else:
-            quat = facing_attitude(axis)
-        offset = X_HF_d.translation if settings.track_control_link else cam_offset
-        return p_cam - quat_to_R(quat) @ offset, quat, v_ref
+        sample(np.array([t]), wf)
+        valid, n, off, d, R_HF_d, p_HF_d = wall_args(wf)
+        p, quat = np.zeros(3), np.zeros(4)
+        if not law.head_target_into(ref.P[0], A[0], ref.R[0], mode, settings.track_control_link, valid, n, off, d,
+                                    R_HF_d, p_HF_d, cam_offset, p, quat):
+            facing_attitude(A[0])  # raises the GuidanceError naming the vertical axis
+        return p, quat
 
     def aim(t: float, wf: WallFollowState, q_j: np.ndarray, X_HF: pin.SE3):
         """Head-camera pose optimisation (guidance.camera): joint angles that turn the camera
@@ -186,21 +290,22 @@ def run_inspection(
         q_new = np.asarray(res.q_j, float)
         return q_new, _link_in_head(robot.configuration(q_joints=q_new))
 
-    def sense(q, wf, t):
+    def sense(q, wf):
         R, p = camera_pose(q, np.zeros(3))
         reading = range_fan_measure(settings.range_fan, caster, (R, p), rng)
-        return wall_follow_update(settings.wall, wf, reading, p, sensor_every * dt), reading
+        return wall_follow_update(settings.wall, wf, reading, p, sensor_every * dt), reading, p
 
     # start on the reference, in shape, at rest
     wf = WallFollowState.initial()
     reading = None
-    p0, quat0, _ = head_target(0.0, wf)
+    p0, quat0 = head_target(0.0, wf)
     state = plant.initial_state(robot.configuration(p0, quat0, qd))
     if settings.wall is not None:
-        wf, reading = sense(state.q, wf, 0.0)
-        p0, quat0, _ = head_target(0.0, wf)
+        wf, reading, _ = sense(state.q, wf)
+        p0, quat0 = head_target(0.0, wf)
         state = plant.initial_state(robot.configuration(p0, quat0, qd))
-    pst = PosePIDState.initial()
+    q, zeta, Omega, t = state.q.copy(), state.zeta.copy(), state.Omega.copy(), state.t
+    integral = np.zeros(6)
 
     # the governor can slow the pattern down to 5% of its speed (20x the nominal duration):
     # arrays start at twice the nominal length and double when full; trimmed at the end
@@ -222,71 +327,91 @@ def run_inspection(
     # reference governor: the pattern's clock t_ref runs slower where the shape cannot hold
     # the pattern speed (attainable share of the feed-forward wrench, re-evaluated each monitor)
     t_ref, rate = 0.0, 1.0
-    n = 0  # rows recorded
-    for i in range(n_max):
+    t_end = trajectory.duration_s + extra_s
+    last_aim = None
+    e_F, nu_F, nu_F_d, Ad_HF = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros((6, 6))
+    ts = np.zeros(chunk_max + 1)
+    rate_v = np.zeros(chunk_max)
+    i = 0  # the step about to run; rows 0 .. i-1 are recorded
+    while i < n_max:
         if i >= len(T):
             size = min(n_max, 2 * len(T))
             T, Q, TH = grow(T, size), grow(Q, size), grow(TH, size)
             Z, NU, THC, AE, TR = grow(Z, size), grow(NU, size), grow(THC, size), grow(AE, size), grow(TR, size)
             mon = {k: grow(v, (size - 1) // monitor_every + 1) for k, v in mon.items()}
-        t = state.t
         if guard is not None and i % guard_every == 0:
-            stop_reason = guard.check(state)
+            stop_reason = guard.check(State(t, q, zeta, Omega))
             if stop_reason is not None:
                 break
         if settings.wall is not None and i % sensor_every == 0 and i > 0:
-            wf, reading = sense(state.q, wf, t)
-            if settings.aim_solver is not None and wf.valid:
+            wf, reading, p_sensor = sense(q, wf)
+            if settings.aim_solver is not None and wf.valid and AIM_GATE.due(last_aim, wf, p_sensor, t):
                 qd, X_HF_d = aim(t_ref, wf, qd, X_HF_d)
-        p_d, quat_d, v_ref = head_target(t_ref, wf)
-        v_ref = v_ref * rate
-        # hold the control link: the desired head pose carried rigidly to it with the desired
-        # shape; error, twist and acceleration expressed there, the wrench mapped to the head
-        X_WH = pin.XYZQUATToSE3(state.q[:7])
-        X_WH_d = pin.SE3(quat_to_R(quat_d), p_d)
-        X_HF = X_HF_d if control_frame is None else _link_in_head(state.q)
-        X_WF, X_WF_d = X_WH * X_HF, X_WH_d * X_HF_d
-        Ad_FH = X_HF.inverse().action  # head twist -> control-frame twist
-        Ad_HF = X_HF.action
-        nu_F = Ad_FH @ state.zeta[:6]
-        nu_F_d = np.concatenate([X_WF_d.rotation.T @ v_ref, np.zeros(3)])
-        M6, tau_ff, B6 = plant.control_terms(state.q, Ad_HF @ nu_F_d)
-        e_F = pose_error_body(X_WF.translation, _quat(X_WF.rotation), X_WF_d.translation, _quat(X_WF_d.rotation))
-        if i % monitor_every == 0 and np.any(v_ref):
-            nominal = Ad_HF @ (nu_F_d / rate)
-            _, ff_nom, _ = plant.control_terms(state.q, nominal)
-            rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
-            # and wait for the robot when it falls behind (e.g. against a current the model
-            # feed-forward does not know): full speed below 0.3 m of error, 5% at 1 m
-            lag = float(np.linalg.norm(e_F[:3]))
-            rate = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
-        tau, pst = pose_pid(pg, pst, e_F, nu_F, nu_F_d, dt, M6 @ Ad_HF, tau_ff, error_limit=settings.error_limit)
-        res = allocate_bounded(B6, tau, u_max, alive, weights, preserve_direction=True, u_min=u_min)
-        u = res.thrust
-        tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
-        T[i], Q[i], TH[i] = t, state.q, plant.thrust(state)
-        Z[i], NU[i], THC[i], AE[i], TR[i] = state.zeta, Ad_HF @ nu_F_d, u, res.error, t_ref
+                last_aim = (np.asarray(wf.normal_n, float).copy(), float(wf.plane_offset_m), t)
+        valid, n_wall, off, standoff, R_HF_d, p_HF_d = wall_args(wf)
+        # the steps up to the next event
+        stops = [n_max, len(T), (i // monitor_every + 1) * monitor_every]
+        if settings.wall is not None:
+            stops.append((i // sensor_every + 1) * sensor_every)
+        if guard is not None:
+            stops.append((i // guard_every + 1) * guard_every)
+        L = min(stops) - i
+        rate_first = rate
         if i % monitor_every == 0:
+            sample(np.array([t_ref]), wf)
+            if np.any(ref.V[0]):
+                _, _, B6, _ = law.control_point(
+                    q, zeta, ref.P[0], ref.V[0], A[0], ref.R[0], rate, mode, settings.track_control_link, valid, n_wall,
+                    off, standoff, R_HF_d, p_HF_d, cam_offset, ctrl_body, R_JL, p_JL, chain, e_F, nu_F, nu_F_d, Ad_HF,
+                )
+                ff_nom = law.governor_terms(q, B6, nu_F_d, Ad_HF, rate, chain)
+                rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
+                # and wait for the robot when it falls behind (e.g. against a current the model
+                # feed-forward does not know): full speed below 0.3 m of error, 5% at 1 m
+                lag = float(np.linalg.norm(e_F[:3]))
+                rate = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
             k = i // monitor_every
-            Rc, pc = camera_pose(state.q, cam_offset)
+            Rc, pc = camera_pose(q, cam_offset)
             coverage.update((Rc, pc))
-            c = collider.clearance(state.q)
+            c = collider.clearance(q)
             collided |= bool(c.penetrating)
             mon["t"][k], mon["true"][k] = t, collider.point_distance(pc)
             mon["sensed"][k] = reading.plane_distance_m if (reading is not None and reading.plane_valid) else np.nan
             mon["clear"][k], mon["link"][k], mon["cov"][k] = c.distance_m, c.link, coverage.coverage_fraction()
             if progress is not None:
                 progress(t_ref)
-        if cur is not None:
-            v_c = current_velocity_ned(settings.current, cur.speed_m_s)
-            cur = current_step(settings.current, cur, dt, rng)
-        n = i + 1
-        if t_ref >= trajectory.duration_s + extra_s:
+        # the pattern clock over the chunk: the chunk ends where it reaches the pattern's end
+        ts[0] = t_ref
+        final = False
+        for k in range(L):
+            if ts[k] >= t_end:
+                L, final = k + 1, True
+                break
+            ts[k + 1] = ts[k] + dt * rate
+        sample(ts[:L], wf)
+        rate_v[:L] = rate
+        rate_v[0] = rate_first
+        normals = rng.standard_normal(L) if settings.current is not None else no_normals
+        done, status, t, cur_speed = law.run_chunk(
+            L, final, i, q, zeta, Omega, t, integral, v_c, cur_speed,
+            ref.P, ref.V, A, ref.R, ts, rate_v, rate,
+            mode, settings.track_control_link, valid, n_wall, off, standoff, R_HF_d, p_HF_d, cam_offset,
+            ctrl_body, R_JL, p_JL, chain, thr,
+            pid, 2.0, lim_p, lim_r, alloc, joint, qd, dt, plant.substeps,
+            cur, normals, T, Q, TH, Z, NU, THC, AE, TR,
+        )
+        i += done
+        if status in (law.NONFINITE_POSE_ERROR, law.NONFINITE_WRENCH):
+            raise NonFiniteError("pose error" if status == law.NONFINITE_POSE_ERROR else "commanded wrench tau_c", f"at t = {t:.3f} s")
+        if status == law.VERTICAL_AXIS:
+            facing_attitude(np.array([0.0, 0.0, 1.0]))  # raises the GuidanceError of a vertical camera axis
+        if status == law.DIVERGED:
+            stop_reason = f"diverged: {NonFiniteError('state', f'integration diverged at t = {t + dt:.3f} s')}"
             break
-        state, stop_reason = guarded_step(plant, state, u, tau_j, v_c)
-        if stop_reason is not None:
+        if final:
             break
-        t_ref += dt * rate
+        t_ref = ts[done]
+    n = i
     T, Q, TH = T[:n], Q[:n], TH[:n]
     Z, NU, THC, AE, TR = Z[:n], NU[:n], THC[:n], AE[:n], TR[:n]
     m = (n - 1) // monitor_every + 1

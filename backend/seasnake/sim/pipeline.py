@@ -147,6 +147,10 @@ class UTurnReference:
     def _rotation(self, x: np.ndarray) -> np.ndarray:
         return np.column_stack([x, np.cross(DOWN, x), DOWN])
 
+    def first_pass(self) -> "UTurnFirstPass":
+        """This reference's first pass only."""
+        return UTurnFirstPass(self)
+
     def phase(self, t: float) -> tuple[int, float]:
         """(0: pass out, 1: turn, 2: pass back, arc length s along the forward path m)."""
         T, L = self.pass_s, self._cum[-1]
@@ -181,6 +185,24 @@ class UTurnReference:
         c, sn = math.cos(a), math.sin(a)
         Rz = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
         return self._rotation(Rz @ x_out)
+
+
+@dataclass(frozen=True)
+class UTurnFirstPass:
+    """The first pass of a UTurnReference only (a pipeline mission with ``two_passes: false``):
+    held at the far end (before the turn) once the pass is done."""
+
+    ref: UTurnReference
+
+    @property
+    def duration_s(self) -> float:
+        return self.ref.pass_s
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.ref.at(min(t, self.ref.pass_s))
+
+    def attitude(self, t: float) -> np.ndarray:
+        return self.ref.attitude(min(t, self.ref.pass_s - 1e-9))
 
 
 @dataclass(frozen=True)
