@@ -72,6 +72,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from seasnake.guidance.errors import GuidanceError
 
@@ -427,6 +428,94 @@ def los_step(
         lookahead_m=dh, vertical_lookahead_m=dv,
     )
     return out, LOSState(k, e_int, v_int)
+
+
+# ---------------------------------------------------------------------------------------
+# The compiled LOS step: ``los_step`` for the engine's compiled loop, the same law line by
+# line (the tests compare the two to 1e-12). Arrays from ``los_arrays``.
+
+
+def los_arrays(params: LOSParams, path: WaypointPath) -> tuple:
+    """(points (K,3), R_legs (L,3,3), lengths (L,), pi_h (L,), pi_v (L,), tangents (L,3),
+    radii (L,) m, prm (10,)) for ``los_step_nb``; prm = [Delta_h, Delta_h,min (NaN: constant),
+    Delta_v, Delta_v,min, k, U_d, sigma, sigma_v, max pitch (rad), carry_integral]."""
+    nan = float("nan")
+    prm = np.array([
+        params.lookahead_m, nan if params.lookahead_min_m is None else params.lookahead_min_m,
+        params.vertical_lookahead_m, nan if params.vertical_lookahead_min_m is None else params.vertical_lookahead_min_m,
+        params.lookahead_decay_per_m2, params.cruise_speed_m_s, params.sigma_per_s, params.sigma_vertical_per_s,
+        math.radians(params.max_pitch_deg), 1.0 if params.carry_integral else 0.0,
+    ])
+    radii = np.array([path.radius(params, k) for k in range(path.n_legs)])
+    return (
+        np.ascontiguousarray(path.points_n), np.ascontiguousarray(path.R_legs), np.ascontiguousarray(path.lengths_m),
+        np.ascontiguousarray(path.pi_h), np.ascontiguousarray(path.pi_v), np.ascontiguousarray(path.tangents_n), radii, prm,
+    )
+
+
+@njit(cache=True)
+def _lookahead_nb(d_max, d_min, k, e):
+    if np.isnan(d_min) or k == 0.0:
+        return d_max
+    return d_min + (d_max - d_min) * np.exp(-k * e * e)
+
+
+@njit(cache=True)
+def _errors_nb(R_legs, points, k, p, out):
+    """out (3,) <- [s, e, e_v] = R_k^T (p - p_k), through BLAS as ``_errors`` (bit-identical)."""
+    out[:] = np.dot(R_legs[k].T, p - points[k])
+
+
+@njit(cache=True)
+def los_step_nb(points, R_legs, lengths, pi_h, pi_v, tangents, radii, prm, st, p, dt, out):
+    """One ``los_step`` at p (3,) NED m. st (3,) [leg, e_int, v_int] is advanced in place;
+    out (9,) <- [U_d, quat_d w x y z, s, e, e_v, finished (0/1)] (leg: st[0] after the call,
+    n_legs - 1 when finished; ``LOSOutput`` for the meaning)."""
+    n = lengths.shape[0]
+    k = int(st[0])
+    e_int, v_int = st[1], st[2]
+    sig, sig_v = prm[6], prm[7]
+    carry = prm[9] != 0.0
+    err = np.empty(3)
+    while k < n:
+        _errors_nb(R_legs, points, k, p, err)
+        if err[0] < lengths[k] and np.linalg.norm(p - points[k + 1]) > radii[k]:
+            break
+        if carry and k + 1 < n and (sig > 0.0 or sig_v > 0.0):
+            c = sig * e_int * R_legs[k, :, 1] + sig_v * v_int * R_legs[k, :, 2]
+            Rn = R_legs[k + 1]
+            e_int = np.dot(c, np.ascontiguousarray(Rn[:, 1])) / sig if sig > 0.0 else 0.0
+            v_int = np.dot(c, np.ascontiguousarray(Rn[:, 2])) / sig_v if sig_v > 0.0 else 0.0
+        elif not carry:
+            e_int = 0.0
+            v_int = 0.0
+        k += 1
+    if k == n:  # finished: hold the last waypoint, level, facing along the last leg
+        _errors_nb(R_legs, points, n - 1, p, err)
+        yaw = pi_h[n - 1]
+        out[0] = 0.0
+        out[1], out[2], out[3], out[4] = np.cos(0.5 * yaw), -0.0 * np.sin(0.5 * yaw), 0.0 * np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+        out[5], out[6], out[7], out[8] = err[0], err[1], err[2], 1.0
+        st[0], st[1], st[2] = n, e_int, v_int
+        return
+    s, e, e_v = err[0], err[1], err[2]
+    dh = _lookahead_nb(prm[0], prm[1], prm[4], e)
+    dv = _lookahead_nb(prm[2], prm[3], prm[4], e_v)
+    yc = e + sig * e_int
+    zc = e_v + sig_v * v_int
+    chi_d = pi_h[k] + -np.arctan(yc / dh)
+    gamma_d = pi_v[k] + np.arctan(zc / dv)
+    theta_d = min(max(gamma_d, -prm[8]), prm[8])
+    cy, sy = np.cos(0.5 * chi_d), np.sin(0.5 * chi_d)
+    cp, sp = np.cos(0.5 * theta_d), np.sin(0.5 * theta_d)
+    out[0] = prm[5]
+    out[1], out[2], out[3], out[4] = cy * cp, -sy * sp, cy * sp, sy * cp
+    out[5], out[6], out[7], out[8] = s, e, e_v, 0.0
+    if sig > 0.0:
+        e_int += dt * dh * dh * e / (dh * dh + yc * yc)
+    if sig_v > 0.0:
+        v_int += dt * dv * dv * e_v / (dv * dv + zc * zc)
+    st[0], st[1], st[2] = k, e_int, v_int
 
 
 def steady_cross_track_plain_los(lookahead_m: float, speed_m_s: float, current_m_s: float) -> float:

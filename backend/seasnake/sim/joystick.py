@@ -12,19 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from seasnake.control.allocation import allocate_bounded, allocate_pinv, attainable_scale
-from seasnake.control.joint import JointGains, joint_pd
-from seasnake.control.speed import (
-    SpeedGains,
-    SpeedPIDState,
-    attainable_command,
-    drag_exponent,
-    joystick_to_nu_cmd,
-    speed_pid,
-)
-from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
+from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import Plant, State
-from seasnake.sim.guard import LoopGuard, guarded_step
+from seasnake.sim.engine import simulate
+from seasnake.sim.guard import LoopGuard
+from seasnake.sim.laws import JoystickController
 
 
 @dataclass(frozen=True)
@@ -100,85 +92,19 @@ def run_joystick(
     settings' shape), or from ``state0`` (its time is the schedule's zero), returning every
     step; a ``guard`` can stop the run early (the result then ends at the stop).
     shape_at: optional t -> (n_joints,) rad, the shape the joint PD holds at segment time t
-    (a joint schedule); default the settings' fixed shape."""
-    spec = plant.robot.spec
-    sg = SpeedGains.from_spec(spec.control)
-    jg = JointGains.from_spec(spec.control)
-    feedforward = sg.damping_feedforward if settings.feedforward is None else settings.feedforward
-    saturate = feedforward if settings.saturate_command is None else settings.saturate_command
-    weights = np.asarray(spec.control.allocation_weights)
-    u_max, u_min = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n
-    alive = plant.thrusters.alive
+    (a joint schedule; a ``ShapeSchedule`` keeps the loop compiled); default the settings'
+    fixed shape. The loop is ``sim.engine.simulate`` with the ``JoystickController``."""
     qd = np.asarray(settings.q_joints_d, float)
     if q0 is None:
         q0 = plant.robot.configuration(q_joints=qd)
     state: State = plant.initial_state(q0) if state0 is None else state0
-    t0 = state.t
-    guard_every = guard.steps(plant.dt) if guard is not None else 0
-    stop_reason, last = None, None
-    ctrl = SpeedPIDState.initial()
-    rng = np.random.default_rng(settings.seed)
-    cur = CurrentState.initial(settings.current) if settings.current is not None else None
-    v_c_n = np.asarray(settings.v_c_n, float)
-
-    n = int(round(duration_s / plant.dt)) + 1
-    nq, nv, r, nj = plant.robot.nq, plant.robot.nv, plant.thrusters.n, plant.robot.n_joints
-    rec = {k: np.zeros(s) for k, s in (
-        ("t", (n,)), ("q", (n, nq)), ("zeta", (n, nv)), ("nu_cmd", (n, 6)), ("tau_c", (n, 6)),
-        ("thrust_cmd", (n, r)), ("thrust", (n, r)), ("alloc_error", (n, 6)), ("joint_torque", (n, nj)),
-    )}
-    # nu_cmd is piecewise constant: convert (and validate) each segment's command once
-    seg_nu = [(seg, joystick_to_nu_cmd(sg.k_js, np.asarray(seg.command, float))) for seg in schedule]
-    rest = np.zeros(6)
-    # reference saturation, recomputed when the raw command changes or a joint moves > 0.02 rad
-    sat_key: tuple | None = None
-    nu_sat = rest
-    for i in range(n):
-        if guard is not None and i % guard_every == 0:
-            stop_reason = guard.check(state)
-            if stop_reason is not None:
-                last = i
-                break
-        nu = state.zeta[:6]
-        t = state.t - t0
-        if shape_at is not None:
-            qd = shape_at(t)
-        nu_raw = next((v for seg, v in seg_nu if seg.t_start_s <= t < seg.t_end_s), rest)
-        nu_cmd = nu_raw
-        if saturate and np.any(nu_raw):
-            if sat_key is None or sat_key[0] is not nu_raw or np.abs(state.q[7:] - sat_key[1]).max() > 0.02:
-                _, ff_raw, B6 = plant.control_terms(state.q, nu_raw)
-                _, ff_half, _ = plant.control_terms(state.q, 0.5 * nu_raw)
-                scale = attainable_scale(B6, ff_raw, u_max, alive, weights, u_min=u_min)
-                nu_sat, _ = attainable_command(nu_raw, ff_raw, scale, exponent=drag_exponent(ff_raw, ff_half))
-                sat_key = (nu_raw, state.q[7:].copy())
-            nu_cmd = nu_sat
-        M6, tau_ff, B6 = plant.control_terms(state.q, nu_cmd)
-        tau_c, ctrl = speed_pid(sg, ctrl, nu_cmd, nu, plant.dt, M6, tau_ff if feedforward else None)
-        if settings.allocator == "pinv":
-            u = np.clip(allocate_pinv(B6, tau_c, alive), u_min, u_max)
-            err = B6 @ u - tau_c
-        else:
-            res = allocate_bounded(B6, tau_c, u_max, alive, weights, preserve_direction=True, u_min=u_min)
-            u, err = res.thrust, res.error
-        tau_j = joint_pd(jg, state.q[7:], state.zeta[6:], qd)
-        rec["t"][i] = t
-        rec["q"][i] = state.q
-        rec["zeta"][i] = state.zeta
-        rec["nu_cmd"][i] = nu_cmd
-        rec["tau_c"][i] = tau_c
-        rec["thrust_cmd"][i] = u
-        rec["thrust"][i] = plant.thrust(state)
-        rec["alloc_error"][i] = err
-        rec["joint_torque"][i] = tau_j
-        if cur is not None:
-            v_c_n = current_velocity_ned(settings.current, cur.speed_m_s)
-            cur = current_step(settings.current, cur, plant.dt, rng)
-        if i < n - 1:
-            state, stop_reason = guarded_step(plant, state, u, tau_j, v_c_n)
-            if stop_reason is not None:
-                last = i + 1
-                break
-    if last is not None:
-        rec = {k: v[:last] for k, v in rec.items()}
-    return JoystickRun(**rec, stop_reason=stop_reason)
+    ctrl = JoystickController(plant, schedule, settings.feedforward, settings.saturate_command)
+    disturbance = settings.current if settings.current is not None else settings.v_c_n
+    tr = simulate(
+        plant, ctrl, duration_s, state0=state, guard=guard, disturbance=disturbance, seed=settings.seed,
+        shape=qd if shape_at is None else shape_at, allocator=settings.allocator,
+    )
+    return JoystickRun(
+        t=tr.t, q=tr.q, zeta=tr.zeta, nu_cmd=tr.nu_cmd, tau_c=tr.tau_c, thrust_cmd=tr.thrust_cmd, thrust=tr.thrust,
+        alloc_error=tr.alloc_error, joint_torque=tr.joint_torque, stop_reason=tr.stop_reason,
+    )
