@@ -102,35 +102,69 @@ def test_seabed_lawnmower_tracks_its_lines(robot):
     assert s["distance_m"] > 150.0  # four 40 m lines and the steps between them
 
 
-@pytest.mark.long  # the suite's longest test: started first under pytest-xdist
-def test_wall_mapping_with_current_and_failed_thruster_meets_check_2(robot):
-    """Check 2, degraded (issue 10): the demo mission with thruster 7 failed and a constant
-    0.2 m/s current ACROSS the wall, toward it (east: the wall faces west), flown through the
-    runner with full dynamics. With physical drag the robot holds this broadside current
-    (the flight envelope gives it over 0.5 m/s); the same check-2 thresholds as the nominal
-    run. Coverage and clearance are sampled every 1 s (0.5 s in the nominal run): the robot
-    moves < 0.25 m between samples."""
-    base = load_mission(MISSIONS / "demo_wall_mapping.yaml")
-    spec = base.model_copy(update={
-        "failed_thrusters": [7],
-        "current": base.current.model_copy(update={"speed_m_s": 0.2, "direction_horizontal_deg": 90.0}),
-    })
-    from seasnake.mission.runner import RunnerSettings
+def _reference_rate_per_line(rec, speed_m_s):
+    """[(direction north +1 / south -1, governor rate per recorded row)] per horizontal line of
+    a wall lawnmower. The commanded velocity (``nu_cmd_lin``, head frame) is the pattern's
+    velocity times the governor rate (sim.inspection), so its norm over the pattern speed is the
+    rate; rotated to NED with ``quat_nb`` it runs north or south along a line."""
+    w, u = rec["quat_nb"][:, :1], rec["quat_nb"][:, 1:]
+    v = rec["nu_cmd_lin"]
+    t = np.cross(u, v)
+    v_ned = v + 2.0 * w * t + 2.0 * np.cross(u, t)  # R(q) v for a unit quaternion (w, u)
+    speed = np.linalg.norm(v_ned, axis=1)
+    along = np.where(np.abs(v_ned[:, 0]) > 0.9 * speed, np.sign(v_ned[:, 0]), 0.0)
+    edges = np.flatnonzero(np.diff(along)) + 1
+    return [(int(along[a]), speed[a:b] / speed_m_s)
+            for a, b in zip(np.r_[0, edges], np.r_[edges, len(along)]) if along[a] != 0 and b - a > 5]
 
-    res = run_mission(spec, base_dir=REPO, robot=robot, settings=RunnerSettings(monitor_period_s=1.0))
-    s = res.summary
+
+def test_wall_mapping_with_current_and_failed_thruster_meets_check_2(robot):
+    """Check 2, degraded (issue 10), on a narrow region of the demo wall (8 m wide, 8 m high:
+    four 8 m lines, about 115 s simulated instead of the demo's 1660 s; issue 12): thruster 7
+    failed and a 0.5 m/s current 25 deg east of north, i.e. 0.21 m/s ACROSS the wall toward it
+    (east: the wall faces west) and 0.45 m/s ALONG it (north: the first and third lines run
+    downstream, the second and fourth upstream), flown through the runner with full dynamics.
+    The pattern speed is the segment's largest, 1 m/s: with physical drag 0.25 m/s leaves the
+    governor idle; at 1 m/s the shape with T7 failed cannot make the feed-forward wrench with
+    the governor's margin, so it slows the reference on every line, and more upstream, where
+    the robot lags behind it against the current the feed-forward does not know."""
+    base = load_mission(MISSIONS / "demo_wall_mapping.yaml")
+    seg = base.segments[0].model_copy(update={"width_m": 8.0, "margin_top_m": 10.0, "margin_bottom_m": 12.0, "speed_m_s": 1.0})
+    spec = base.model_copy(update={
+        "segments": [seg], "failed_thrusters": [7],
+        "current": base.current.model_copy(update={"speed_m_s": 0.5, "direction_horizontal_deg": 25.0}),
+    })
+    res = run_mission(spec, base_dir=REPO, robot=robot)
+    s, rec = res.summary, res.recording
     assert res.status == "completed", res.reason
-    assert s["coverage"] >= 0.90
-    assert s["standoff_rms_m"] <= 0.25
-    assert s["min_clearance_m"] >= 0.5
-    assert s["collisions"] == 0
-    assert np.all(res.recording["thrust"][:, 7] == 0.0)
+    assert np.all(rec["thrust"][:, 7] == 0.0)
+    # thresholds from the measured run (this machine, issue 12) with a margin; check 2's own
+    # limits (coverage 0.90, stand-off RMS 0.25 m, clearance 0.5 m) are looser
+    assert s["coverage"] >= 0.95  # measured 1.000
+    # stand-off: camera-to-wall distance (truth) against the commanded 2.5 m
+    assert s["standoff_rms_m"] <= 0.15  # measured 0.090 m
+    assert s["standoff_max_m"] <= 0.45  # measured 0.289 m
+    err = rec["standoff_error"][np.isfinite(rec["standoff_error"])]
+    assert len(err) > 100 and np.sqrt(np.mean(err**2)) <= 0.15
+    # clearance: the robot never nearer the wall than the planner's 0.5 m margin (measured 1.65 m)
+    assert s["min_clearance_m"] >= 1.2
+    assert np.nanmin(rec["clearance"]) >= 1.2 and s["collisions"] == 0
+    # the governor: four lines, alternately downstream (north) and upstream; on each the
+    # reference ran slower than the pattern for most of the line (measured medians 0.71-0.72
+    # downstream, 0.54-0.56 upstream), and upstream slower on average (lag toward the current)
+    lines = _reference_rate_per_line(rec, seg.speed_m_s)
+    assert [d for d, _ in lines] == [1, -1, 1, -1]
+    for _, rate in lines:
+        assert np.median(rate) < 0.85 and rate.max() <= 1.0 + 1e-9
+    down = np.mean([r.mean() for d, r in lines if d > 0])  # measured 0.68
+    up = np.mean([r.mean() for d, r in lines if d < 0])  # measured 0.53
+    assert up < down - 0.07
     # the current really pushed toward the wall and the thrusters held it off: on average they
     # balanced at least its broadside drag on links 2-5 (the head link is turned to the wall),
     # and sum |T_j| bounds the net force they make
     from seasnake.physics.hydro import LinkHydro
 
     h = LinkHydro.from_spec(robot.spec)
-    v = 0.2
+    v = 0.5 * np.sin(np.radians(25.0))
     drag = float(sum(h.drag_coeff[i] * h.strip_w[i].sum() * v * v + h.D_L[i][1, 1] * v for i in range(1, 5)))
-    assert np.abs(res.recording["thrust"]).sum(axis=1).mean() >= drag
+    assert np.abs(rec["thrust"]).sum(axis=1).mean() >= drag
