@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 
@@ -9,8 +10,17 @@ import numpy as np
 import pytest
 import trimesh
 
-from seasnake.world.coverage import CameraModel, CoverageError, CoverageMap, grid_wall, subtriangle_centroids
-from seasnake.world.raycast import RayCaster, RayCastError, available_engines
+from seasnake.world.coverage import (
+    OCCLUSION_TOL_ABS_M,
+    OCCLUSION_TOL_REL,
+    CameraModel,
+    CoverageError,
+    CoverageMap,
+    SphereGrid,
+    grid_wall,
+    subtriangle_centroids,
+)
+from seasnake.world.raycast import RayCaster, RayCastError, as_pose, available_engines
 
 HAS_EMBREE = importlib.util.find_spec("embreex") is not None
 HAS_RTREE = importlib.util.find_spec("rtree") is not None
@@ -338,3 +348,205 @@ def test_bad_arguments_name_the_field():
         CoverageMap(wall, caster=RayCaster(fine_wall(3.0, h=0.5)))
     with pytest.raises(RayCastError, match="orthonormal"):
         CoverageMap(wall).update(np.diag([2.0, 1.0, 1.0, 1.0]))
+
+
+# ----------------------------------------------------------------------------- spatial index
+
+
+class ReferenceCoverage:
+    """The brute-force coverage map before the spatial index (d437b36), kept verbatim as the
+    second algorithm: every target face culled by a numpy test each update, the seen area a
+    mean over all samples each call."""
+
+    def __init__(self, mesh, target_faces, camera, caster, subdivisions=2, two_sided=True):
+        self.camera, self.caster, self.two_sided = camera, caster, two_sided
+        self.target_faces = np.asarray(target_faces, np.int64)
+        tri = np.asarray(mesh.vertices, dtype=float)[np.asarray(mesh.faces)[self.target_faces]]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        dbl = np.linalg.norm(cross, axis=1)
+        self.face_area_m2 = 0.5 * dbl
+        self._normal = cross / dbl[:, None]
+        uv = subtriangle_centroids(subdivisions)
+        self.samples_per_face = subdivisions**2
+        self.samples_W = (
+            tri[:, None, 0]
+            + uv[None, :, 0:1] * (tri[:, None, 1] - tri[:, None, 0])
+            + uv[None, :, 1:2] * (tri[:, None, 2] - tri[:, None, 0])
+        )
+        self._centroid = tri.mean(axis=1)
+        self._radius = np.linalg.norm(tri - self._centroid[:, None], axis=2).max(axis=1)
+        n, s = len(self.target_faces), self.samples_per_face
+        self.seen_samples = np.zeros((n, s), dtype=bool)
+        self.view_count = np.zeros(n, dtype=np.int64)
+        self.best_footprint_m = np.full(n, np.inf)
+
+    def _visible(self, X_WC):
+        R, o = as_pose(X_WC)
+        cam = self.camera
+        cc = self._centroid - o
+        dc = np.linalg.norm(cc, axis=1)
+        near = (dc - self._radius <= cam.max_range_m) & (dc + self._radius >= cam.min_range_m)
+        th = math.tan(math.radians(cam.hfov_deg) / 2)
+        tv = math.tan(math.radians(cam.vfov_deg) / 2)
+        half_diag = math.atan(math.hypot(th, tv))
+        dcs = np.maximum(dc, 1e-12)
+        ang = np.arccos(np.clip(cc @ R[:, 0] / dcs, -1.0, 1.0))
+        near &= ang <= half_diag + np.arcsin(np.clip(self._radius / dcs, 0.0, 1.0))
+        faces = np.flatnonzero(near)
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), 0)
+        if len(faces) == 0:
+            return empty
+        s = self.samples_per_face
+        c = (self.samples_W[faces] - o).reshape(-1, 3)
+        fidx = np.repeat(faces, s)
+        sidx = np.tile(np.arange(s), len(faces))
+        cam_xyz = c @ R
+        x = cam_xyz[:, 0]
+        r = np.linalg.norm(c, axis=1)
+        ok = (x > 0) & (np.abs(cam_xyz[:, 1]) <= x * th) & (np.abs(cam_xyz[:, 2]) <= x * tv)
+        ok &= (r >= cam.min_range_m) & (r <= cam.max_range_m)
+        cos_inc = -np.einsum("ij,ij->i", c, self._normal[fidx]) / np.where(r > 0, r, 1.0)
+        if self.two_sided:
+            cos_inc = np.abs(cos_inc)
+        ok &= cos_inc >= max(math.cos(math.radians(cam.max_incidence_deg)), 1e-12)
+        fp = cam.footprint_m_per_px(r, np.where(cos_inc > 0, cos_inc, 1.0))
+        ok &= fp <= cam.max_footprint_m_per_px
+        keep = np.flatnonzero(ok)
+        if len(keep) == 0:
+            return empty
+        d = c[keep] / r[keep, None]
+        hits = self.caster.first_hits(o, d, cam.max_range_m * (1 + 1e-9) + OCCLUSION_TOL_ABS_M)
+        own = self.target_faces[fidx[keep]]
+        tol = OCCLUSION_TOL_ABS_M + OCCLUSION_TOL_REL * r[keep]
+        clear = (hits.face == own) | (hits.distance >= r[keep] - tol)
+        n_rays = len(keep)
+        keep = keep[clear]
+        return fidx[keep], sidx[keep], fp[keep], n_rays
+
+    def update(self, X_WC):
+        f, s, fp, n_rays = self._visible(X_WC)
+        w = self.face_area_m2 / self.samples_per_face
+        new = ~self.seen_samples[f, s]
+        self.seen_samples[f, s] = True
+        faces_seen = np.unique(f)
+        self.view_count[faces_seen] += 1
+        np.minimum.at(self.best_footprint_m, f, fp)
+        return (float(w[f].sum()), float(w[f[new]].sum()), len(f), int(n_rays))
+
+    def seen_fraction(self):
+        return self.seen_samples.mean(axis=1)
+
+    def coverage_fraction(self):
+        return float(self.face_area_m2 @ self.seen_fraction()) / float(self.face_area_m2.sum())
+
+
+def wall_sweep(rng, n_poses: int, standoff_m: float = 2.5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Camera poses over the example steep wall (face near e = 0, water toward -e): lines along
+    north at the stand-off, looking east with +-15 deg of yaw, pitch and roll and 0.3 m of
+    position noise, plus looks up at the shelf edge, down at the seabed and away from the wall."""
+    from scipy.spatial.transform import Rotation
+
+    base = np.column_stack([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # x east, y -north
+    poses = []
+    for k in range(n_poses):
+        p = np.array([rng.uniform(-22.0, 22.0), -standoff_m, rng.uniform(-1.0, 31.0)]) + rng.normal(0, 0.3, 3)
+        tilt = Rotation.from_euler("xyz", rng.uniform(-15, 15, 3), degrees=True).as_matrix()
+        if k % 10 == 7:  # toward the seabed, the shelf, or away from the wall
+            tilt = Rotation.from_euler("y", rng.choice([-70.0, 70.0, 180.0]), degrees=True).as_matrix()
+        poses.append((base @ tilt, p))
+    return poses
+
+
+@pytest.fixture(scope="module")
+def example_wall():
+    from seasnake.world.terrain_gen import steep_wall
+
+    mesh, facts = steep_wall()
+    f0, f1 = facts["face"]["face_index_range"]
+    return mesh, np.arange(f0, f1), RayCaster(mesh)
+
+
+def assert_same_as_reference(cov: CoverageMap, ref: ReferenceCoverage, poses) -> list:
+    frames = []
+    for X in poses:
+        got, want = cov.update(X), ref.update(X)
+        assert dataclasses.astuple(got) == want
+        assert abs(cov.coverage_fraction() - ref.coverage_fraction()) <= 1e-14
+        frames.append(want)
+    np.testing.assert_array_equal(cov.seen_samples, ref.seen_samples)
+    np.testing.assert_array_equal(cov.view_count, ref.view_count)
+    np.testing.assert_array_equal(cov.best_footprint_m, ref.best_footprint_m)
+    np.testing.assert_array_equal(cov.seen_fraction(), ref.seen_fraction())
+    return frames
+
+
+@pytest.mark.parametrize("index", [True, False])
+def test_indexed_coverage_equals_the_brute_force_reference(example_wall, index):
+    """Over a sweep of the example wall (rough, overhanging, occluding itself), the grid-culled
+    map sees exactly the samples the brute-force one does, frame by frame; the running coverage
+    fraction equals the mean over all samples to 1e-14."""
+    mesh, targets, caster = example_wall
+    poses = wall_sweep(np.random.default_rng(7), 60)
+    cov = CoverageMap(mesh, targets, CAM, caster=caster, index=index)
+    assert (cov.grid is not None) == index
+    frames = assert_same_as_reference(cov, ReferenceCoverage(mesh, targets, CAM, caster), poses)
+    rays = [f[3] for f in frames]
+    assert sum(r > 500 for r in rays) > 30 and sum(r == 0 for r in rays) >= 1  # views and misses
+    assert 0.2 < cov.coverage_fraction() < 1.0
+
+
+def test_indexed_coverage_equals_the_reference_with_large_faces_and_one_sided():
+    """A fine wall with two huge triangles among the targets (outside the grid, tested every
+    update; one faces the camera and shadows the wall, one faces away), three samples a side, one-sided: still the
+    reference's samples."""
+    wall = grid_wall(12.0, 6.0, 120, 60, x_m=2.5)
+    wall = trimesh.Trimesh(wall.vertices, wall.faces[:, ::-1], process=False)  # normals toward -x
+    big = trimesh.Trimesh([[2.0, 2.0, -1.5], [2.0, -2.0, -1.5], [2.3, 0.0, 1.5], [1.5, -4, 0], [3.5, 4, 0], [2.5, 0, 3]],
+                          [[0, 1, 2], [3, 4, 5]], process=False)
+    assert wall.face_normals[0, 0] < 0 and big.face_normals[0, 0] < 0 < big.face_normals[1, 0]
+    mesh = trimesh.util.concatenate([wall, big])
+    caster = RayCaster(mesh)
+    cov = CoverageMap(mesh, camera=CAM, caster=caster, subdivisions=3, two_sided=False)
+    assert len(cov.grid.big) == 2
+    poses = [pose(yaw(a), (0.0, y, z)) for a, y, z in zip(np.linspace(-0.4, 0.4, 15), np.linspace(-6, 6, 15), np.linspace(-2, 2, 15))]
+    frames = assert_same_as_reference(cov, ReferenceCoverage(mesh, np.arange(len(mesh.faces)), CAM, caster, 3, False), poses)
+    assert all(f[3] > 0 for f in frames)
+    # the big face toward the camera was seen, the other not (so the test covers both cases)
+    assert cov.seen_fraction()[-2] > 0 and cov.seen_fraction()[-1] == 0
+
+
+def test_sphere_grid_query_is_a_tight_superset():
+    """Every sphere that intersects a box is returned (checked by brute force), and little else:
+    the returned centres lie within the box grown by the pad plus one cell."""
+    rng = np.random.default_rng(3)
+    centre = rng.uniform(-20, 20, (20_000, 3)) * [1.0, 1.0, 0.2]
+    radius = rng.uniform(0.0, 0.3, len(centre))
+    radius[:5] = 8.0  # larger than a cell: returned by every query
+    grid = SphereGrid.build(centre, radius, 0.5)
+    assert set(grid.big) == set(range(5))
+    returned_share = []
+    for _ in range(200):
+        lo = rng.uniform(-25, 20, 3) * [1.0, 1.0, 0.3]
+        hi = lo + rng.uniform(0.0, 6.0, 3)
+        got = grid.query(lo, hi)
+        assert np.all(np.diff(got) > 0)  # sorted, distinct
+        gap = np.linalg.norm(np.maximum(0, np.maximum(lo - centre, centre - hi)), axis=1)
+        assert set(np.flatnonzero(gap <= radius)) <= set(got)
+        near = np.all((centre[got] >= lo - grid.pad_m - grid.cell_m) & (centre[got] <= hi + grid.pad_m + grid.cell_m), axis=1)
+        assert near[radius[got] <= grid.cell_m].all()
+        returned_share.append(len(got) / len(centre))
+    assert np.median(returned_share) < 0.05
+
+
+def test_coverage_fraction_does_not_scan_the_samples():
+    """coverage_fraction() is O(1): it answers without the per-sample array (the running sum),
+    and that sum equals the area of the seen samples."""
+    cov = CoverageMap(fine_wall(2.0, h=0.1), camera=CAM)
+    cov.update(pose())
+    cov.update(pose(p=(0.0, 0.7, 0.1)))
+    want = float(cov.face_area_m2 @ cov.seen_fraction()) / cov.target_area_m2
+    seen, cov.seen_samples = cov.seen_samples, None
+    assert cov.coverage_fraction() == pytest.approx(want, rel=1e-15, abs=0)
+    cov.seen_samples = seen
+    cov.reset()
+    assert cov.coverage_fraction() == 0.0

@@ -13,9 +13,14 @@ covered area converges to the true one as O(h / n) for face size h, whatever the
 because samples are fixed points, the union over frames is exact at sample level (seeing half a
 face in one frame and the other half in the next adds up, seeing the same half twice does not).
 
-Cost per update: a vectorised range/frustum/incidence test over the samples of the faces near
-the camera, then one ray per candidate sample through the :class:`RayCaster` (embree when
-installed, otherwise trimesh's or the numpy intersector, much slower).
+Cost per update: a box query of a uniform grid over the target faces' centroids (built once per
+map) picks the faces that can touch the range-limited frustum, a conservative sphere test per
+face against its range shell and side planes culls most of the rest, then a vectorised
+range/frustum/incidence/footprint test over their samples and one ray per sample passing it
+through the :class:`RayCaster` (embree when installed, otherwise trimesh's or the numpy
+intersector, much slower). So the cost grows with the samples in view, not with the target
+size. The seen area is accumulated per update (compensated sum), so ``coverage_fraction()`` is
+O(1).
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ from seasnake.world.raycast import RayCaster, as_pose
 # (a neighbour face across a shared edge), not an occluder. m = abs + rel * range.
 OCCLUSION_TOL_ABS_M = 1e-4
 OCCLUSION_TOL_REL = 1e-4
+# Slack of the conservative face culls (m): covers the rounding of the per-sample tests, so a
+# sample that passes them is never on a culled face (coordinates up to 1e6 m round at 1e-10 m).
+CULL_SLACK_M = 1e-6
 
 
 class CoverageError(SeasnakeError, ValueError):
@@ -131,6 +139,71 @@ def subtriangle_centroids(n: int) -> np.ndarray:
     return np.array(up + down, dtype=float)
 
 
+@dataclass(frozen=True)
+class SphereGrid:
+    """Uniform grid over N spheres (face centroids and bounding radii) for box queries.
+
+    Each sphere of radius <= ``cell_m`` is filed under the cell of its centre; the few larger
+    ones (``big``) are returned by every query. Cells are keyed by one int64 (x-major,
+    z-minor) and the spheres sorted by key, so a box query is two binary searches per (x, y)
+    column of cells in the box plus a gather: O(columns log N + returned), no per-cell storage.
+
+    origin_m (3,): grid corner, m. cell_m: cell edge, m. dims (3,): cells per axis.
+    keys (M,): sorted cell keys of the gridded spheres; items (M,): their indices.
+    big (B,): indices of the spheres larger than a cell. pad_m: largest gridded radius, m.
+    """
+
+    origin_m: np.ndarray
+    cell_m: float
+    dims: np.ndarray
+    keys: np.ndarray
+    items: np.ndarray
+    big: np.ndarray
+    pad_m: float
+
+    @classmethod
+    def build(cls, centre_m: np.ndarray, radius_m: np.ndarray, cell_m: float) -> SphereGrid:
+        """centre_m (N, 3), radius_m (N,), m; ``cell_m`` > 0 (enlarged if the grid would need
+        more than 2^60 cells, so keys fit an int64)."""
+        big = radius_m > cell_m
+        idx = np.flatnonzero(~big)
+        lo = centre_m[idx].min(axis=0) if len(idx) else np.zeros(3)
+        hi = centre_m[idx].max(axis=0) if len(idx) else np.zeros(3)
+        cell_m = max(float(cell_m), float(np.max(hi - lo)) / 2.0**20)
+        dims = np.floor((hi - lo) / cell_m).astype(np.int64) + 1
+        ijk = np.floor((centre_m[idx] - lo) / cell_m).astype(np.int64)
+        key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+        order = np.argsort(key, kind="stable")
+        return cls(
+            origin_m=lo, cell_m=cell_m, dims=dims, keys=key[order], items=idx[order].astype(np.int64),
+            big=np.flatnonzero(big).astype(np.int64), pad_m=float(radius_m[idx].max()) if len(idx) else 0.0,
+        )
+
+    def query(self, lo_m: np.ndarray, hi_m: np.ndarray) -> np.ndarray:
+        """Sorted indices of a superset of the spheres that intersect the box [lo_m, hi_m] (3,)."""
+        # floor((p - origin) / cell) is monotone in p, so a centre within pad of the box falls
+        # in a cell between a and b
+        a = np.floor((np.asarray(lo_m) - self.pad_m - self.origin_m) / self.cell_m)
+        b = np.floor((np.asarray(hi_m) + self.pad_m - self.origin_m) / self.cell_m)
+        a = np.maximum(a, 0).astype(np.int64)
+        b = np.minimum(b, self.dims - 1).astype(np.int64)
+        if np.any(a > b):
+            return self.big
+        ix = np.arange(a[0], b[0] + 1)
+        iy = np.arange(a[1], b[1] + 1)
+        column = ((ix[:, None] * self.dims[1] + iy[None, :]) * self.dims[2]).ravel()
+        start = np.searchsorted(self.keys, column + a[2], side="left")
+        n = np.searchsorted(self.keys, column + b[2], side="right") - start
+        total = int(n.sum())
+        # concatenated ranges [start_k, start_k + n_k): position within the output minus the
+        # range's offset in the output, plus its start
+        pos = np.arange(total) + np.repeat(start - (np.cumsum(n) - n), n)
+        found = self.items[pos]
+        if len(self.big):
+            found = np.concatenate([found, self.big])
+        return np.sort(found)
+
+
 class CoverageMap:
     """Accumulated camera coverage of a target surface.
 
@@ -142,6 +215,8 @@ class CoverageMap:
         subdivisions: n, giving n^2 samples per target face (default 2: 4 samples).
         two_sided: count faces seen from either side (default True: uploaded open meshes often
             have inconsistent winding); False counts only faces whose normal faces the camera.
+        index: cull with a :class:`SphereGrid` over the target faces (default True); False tests
+            every target face each update (same results, cost O(F_t); kept for comparison).
 
     Per-face arrays over the targets (for a heat map): ``seen_fraction()`` (F_t,) in [0, 1],
     ``view_count`` (F_t,) frames in which any part of the face was seen, ``best_footprint_m``
@@ -157,6 +232,7 @@ class CoverageMap:
         caster: RayCaster | None = None,
         subdivisions: int = 2,
         two_sided: bool = True,
+        index: bool = True,
     ):
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise CoverageError("mesh: expected a non-empty trimesh.Trimesh")
@@ -201,7 +277,25 @@ class CoverageMap:
         )
         self._centroid = tri.mean(axis=1)
         self._radius = np.linalg.norm(tri - self._centroid[:, None], axis=2).max(axis=1)
+        self._sample_area_m2 = self.face_area_m2 / self.samples_per_face
         self.target_area_m2 = float(self.face_area_m2.sum())
+        # Cell: an eighth of the range (a query then spans ~8^3 cells, ~100 binary searches),
+        # or larger where the faces are (1 % of them at most outside the grid).
+        self.grid = (
+            SphereGrid.build(self._centroid, self._radius, max(camera.max_range_m / 8, float(np.quantile(self._radius, 0.99))))
+            if index
+            else None
+        )
+        th = math.tan(math.radians(camera.hfov_deg) / 2)
+        tv = math.tan(math.radians(camera.vfov_deg) / 2)
+        # Inward unit normals of the frustum's four side planes through the centre, camera frame.
+        planes = np.array([[th, -1.0, 0.0], [th, 1.0, 0.0], [tv, 0.0, -1.0], [tv, 0.0, 1.0]])
+        self._side_normals_C = planes / np.linalg.norm(planes, axis=1, keepdims=True)
+        # Far corners of the frustum pyramid cut at x = max range (it holds every point within
+        # the range that passes the frustum test, since x <= r), camera frame.
+        self._far_corners_C = camera.max_range_m * np.array(
+            [[1.0, sy * th, sz * tv] for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)]
+        )
         self.reset()
 
     @property
@@ -214,6 +308,8 @@ class CoverageMap:
         self.seen_samples = np.zeros((n, s), dtype=bool)
         self.view_count = np.zeros(n, dtype=np.int64)
         self.best_footprint_m = np.full(n, np.inf)
+        self._seen_m2 = 0.0  # running seen area and its Neumaier compensation, m^2
+        self._seen_comp_m2 = 0.0
 
     # ------------------------------------------------------------------ queries
 
@@ -221,7 +317,7 @@ class CoverageMap:
         """Samples seen from camera pose X_WC (4x4, (R, p) or SE3), without accumulating.
 
         Returns (faces (M,) target-local face index, sample (M,) index within the face,
-        footprint (M,) m/px) of the M visible samples.
+        footprint (M,) m/px) of the M visible samples, ordered by face, then sample.
         """
         f, s, fp, _ = self._visible(X_WC)
         return f, s, fp
@@ -229,22 +325,12 @@ class CoverageMap:
     def _visible(self, X_WC):
         R, o = as_pose(X_WC)
         cam = self.camera
-        # Cull whole faces by their bounding spheres first: most of a big terrain is far away.
-        cc = self._centroid - o
-        dc = np.linalg.norm(cc, axis=1)
-        near = (dc - self._radius <= cam.max_range_m) & (dc + self._radius >= cam.min_range_m)
-        # Cone around the optical axis through the frustum corners, widened by each face's
-        # angular radius: a cheap superset of the faces that can touch the frustum.
-        th = math.tan(math.radians(cam.hfov_deg) / 2)
-        tv = math.tan(math.radians(cam.vfov_deg) / 2)
-        half_diag = math.atan(math.hypot(th, tv))
-        dcs = np.maximum(dc, 1e-12)
-        ang = np.arccos(np.clip(cc @ R[:, 0] / dcs, -1.0, 1.0))
-        near &= ang <= half_diag + np.arcsin(np.clip(self._radius / dcs, 0.0, 1.0))
-        faces = np.flatnonzero(near)
+        faces = self._near_faces(R, o)
         empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), 0)
         if len(faces) == 0:
             return empty
+        th = math.tan(math.radians(cam.hfov_deg) / 2)
+        tv = math.tan(math.radians(cam.vfov_deg) / 2)
         s = self.samples_per_face
         c = (self.samples_W[faces] - o).reshape(-1, 3)  # (N, 3) camera centre -> sample, NED
         fidx = np.repeat(faces, s)
@@ -272,26 +358,59 @@ class CoverageMap:
         keep = keep[clear]
         return fidx[keep], sidx[keep], fp[keep], n_rays
 
+    def _near_faces(self, R: np.ndarray, o: np.ndarray) -> np.ndarray:
+        """Sorted target-local indices of a superset of the faces with a sample that can pass
+        the per-sample range and frustum tests from camera (R, o) (R: camera axes as columns)."""
+        if self.grid is None:
+            faces = np.arange(len(self.target_faces))
+        else:
+            corners = o + self._far_corners_C @ R.T
+            reach = self.camera.max_range_m + CULL_SLACK_M
+            lo = np.maximum(np.minimum(corners.min(axis=0), o), o - reach) - CULL_SLACK_M
+            hi = np.minimum(np.maximum(corners.max(axis=0), o), o + reach) + CULL_SLACK_M
+            faces = self.grid.query(lo, hi)
+            if len(faces) == 0:
+                return faces
+        # A face's samples lie within its bounding sphere: cull the spheres wholly outside the
+        # range shell or behind one of the frustum's side planes.
+        cc = self._centroid[faces] - o
+        rad = self._radius[faces] + CULL_SLACK_M
+        dc = np.linalg.norm(cc, axis=1)
+        ok = (dc - rad <= self.camera.max_range_m) & (dc + rad >= self.camera.min_range_m)
+        ok &= ((cc @ (R @ self._side_normals_C.T)) >= -rad[:, None]).all(axis=1)
+        return faces[ok]
+
     def update(self, X_WC) -> FrameCoverage:
         """Add one camera frame at pose X_WC (camera axes in NED as columns; 4x4, (R, p), SE3)."""
         f, s, fp, n_rays = self._visible(X_WC)
-        w = self.face_area_m2 / self.samples_per_face
+        w = self._sample_area_m2
         new = ~self.seen_samples[f, s]
         self.seen_samples[f, s] = True
-        faces_seen = np.unique(f)
+        faces_seen = f[np.flatnonzero(np.diff(f, prepend=-1))]  # f is sorted: its distinct values
         self.view_count[faces_seen] += 1
         np.minimum.at(self.best_footprint_m, f, fp)
-        return FrameCoverage(float(w[f].sum()), float(w[f[new]].sum()), len(f), int(n_rays))
+        new_m2 = float(w[f[new]].sum())
+        # Neumaier's compensated sum: the running area stays within rounding of the sum over
+        # all seen samples however many frames are added
+        t = self._seen_m2 + new_m2
+        if abs(self._seen_m2) >= abs(new_m2):
+            self._seen_comp_m2 += (self._seen_m2 - t) + new_m2
+        else:
+            self._seen_comp_m2 += (new_m2 - t) + self._seen_m2
+        self._seen_m2 = t
+        return FrameCoverage(float(w[f].sum()), new_m2, len(f), int(n_rays))
 
     def seen_fraction(self) -> np.ndarray:
         """(F_t,) fraction of each target face's area seen so far."""
         return self.seen_samples.mean(axis=1)
 
     def seen_area_m2(self) -> float:
-        return float(self.face_area_m2 @ self.seen_fraction())
+        """m^2 seen so far: the running sum of the samples' areas, O(1) (equal to
+        ``face_area_m2 @ seen_fraction()`` to rounding, ~1e-16 relative)."""
+        return self._seen_m2 + self._seen_comp_m2
 
     def coverage_fraction(self) -> float:
-        """Seen area / target area, in [0, 1]."""
+        """Seen area / target area, in [0, 1]; O(1)."""
         return self.seen_area_m2() / self.target_area_m2
 
     def face_values(self, values: np.ndarray | None = None, fill: float = np.nan) -> np.ndarray:
