@@ -1,0 +1,263 @@
+"""sim.inspection_law: every compiled piece against the Python it replaces (guidance, control,
+Pinocchio kinematics, the plant), to ~1e-12."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from seasnake.control.allocation import allocate_bounded
+from seasnake.control.joint import JointGains, joint_pd
+from seasnake.control.pose import PoseGains, PosePIDState, pose_error_body, pose_pid, quat_to_R
+from seasnake.guidance.trajectory import BodyTrack, PolylineTrajectory
+from seasnake.guidance.wall_follow import WallFollowParams, WallFollowState, camera_reference, facing_attitude
+from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
+from seasnake.physics.simulator import State
+from seasnake.sim import inspection_law as law
+from seasnake.sim.inspection import along_wall_rotation
+from seasnake.sim.pipeline import UTurnReference
+
+RNG = np.random.default_rng(12)
+
+
+def random_R(rng=RNG) -> np.ndarray:
+    q = rng.normal(size=4)
+    return pin.Quaternion(*(q / np.linalg.norm(q))).toRotationMatrix()
+
+
+def wxyz(R) -> np.ndarray:
+    qq = pin.Quaternion(R)
+    return np.array([qq.w, qq.x, qq.y, qq.z])
+
+
+def test_quaternion_of_a_rotation_is_pinocchios_up_to_sign():
+    out = np.zeros(4)
+    # random rotations and rotations near 180 deg about each axis (negative trace branches)
+    Rs = [random_R() for _ in range(300)]
+    Rs += [pin.AngleAxis(math.pi - 1e-3 * k, np.eye(3)[a]).toRotationMatrix() for a in range(3) for k in range(3)]
+    for R in Rs:
+        law.quat_from_R_into(R, out)
+        ref = wxyz(R)
+        assert min(np.abs(out - ref).max(), np.abs(out + ref).max()) < 1e-14
+        Rb = np.zeros((3, 3))
+        law.quat_to_R_into(*out, Rb)
+        np.testing.assert_allclose(Rb, quat_to_R(out), atol=0, rtol=0)
+        np.testing.assert_allclose(Rb, R, atol=1e-14)
+
+
+def test_along_wall_and_facing_frames_match_the_python():
+    R, Rf = np.zeros((3, 3)), np.zeros((3, 3))
+    for _ in range(300):
+        a = RNG.normal(size=3)
+        a /= np.linalg.norm(a)
+        law.along_wall_into(a, R)
+        np.testing.assert_allclose(R, along_wall_rotation(a), atol=1e-15)
+        assert law.facing_into(a, Rf)
+        np.testing.assert_allclose(Rf, quat_to_R(facing_attitude(a)), atol=1e-14)
+    assert not law.facing_into(np.array([0.0, 0.0, 1.0]), Rf)
+
+
+def test_link_in_head_equals_pinocchio_forward_kinematics(robot, plant):
+    data = robot.model.createData()
+    parent, E, r, axis = plant._args[:4]
+    R, p = np.zeros((3, 3)), np.zeros(3)
+    for link in range(2, robot.spec.n_links + 1):
+        body = robot.link_joint_ids[link - 1] - 1
+        X_JL = robot.X_JL[link - 1]
+        for _ in range(20):
+            qj = RNG.uniform(-1.0, 1.0, robot.n_joints)
+            q = robot.configuration(RNG.normal(size=3), wxyz(random_R()), qj)
+            pin.framesForwardKinematics(robot.model, data, q)
+            X = data.oMi[1].actInv(data.oMf[robot.link_frame_ids[link - 1]])
+            law.link_in_head_into(qj, parent, E, r, axis, body, np.array(X_JL.rotation), np.array(X_JL.translation), R, p)
+            np.testing.assert_allclose(R, X.rotation, atol=1e-13)
+            np.testing.assert_allclose(p, X.translation, atol=1e-13)
+
+
+def test_pose_error_and_pid_match_control_pose():
+    out, tau = np.zeros(6), np.zeros(6)
+    g = PoseGains(kp=RNG.uniform(0.1, 1, 6), ki=RNG.uniform(0.01, 0.1, 6), kd=RNG.uniform(0.5, 2, 6))
+    for k in range(200):
+        p, pd = RNG.normal(size=3), RNG.normal(size=3)
+        qa, qd = wxyz(random_R()), wxyz(random_R())
+        law.pose_error_into(p, qa, pd, qd, out)
+        e = pose_error_body(p, qa, pd, qd)
+        np.testing.assert_allclose(out, e, atol=1e-14)
+        # the PID with its error limit, from a running integral near its bound
+        integral = RNG.uniform(-2.0, 2.0, 6)
+        nu, nu_d, MA, ff = RNG.normal(size=6), RNG.normal(size=6), RNG.normal(size=(6, 6)), RNG.normal(size=6)
+        ref, st = pose_pid(g, PosePIDState(integral.copy()), e, nu, nu_d, 0.02, MA, ff, error_limit=(0.5, 0.3))
+        law.pose_pid_into(g.kp, g.ki, g.kd, integral, e, nu, nu_d, 0.02, MA, ff, 2.0, 0.5, 0.3, tau)
+        np.testing.assert_allclose(tau, ref, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(integral, st.integral, atol=1e-15)
+
+
+def _times(duration):
+    return np.r_[-1.0, 0.0, np.linspace(0.0, duration + 10.0, 397), duration, duration - 1e-9]
+
+
+def test_polyline_and_body_track_samplers_match_the_trajectories():
+    pts = np.cumsum(RNG.normal(size=(30, 3)) * [3.0, 3.0, 0.3], axis=0)
+    tr = PolylineTrajectory(pts, 0.4)
+    ts = _times(tr.duration_s)
+    P, V, Ra = np.zeros((len(ts), 3)), np.zeros((len(ts), 3)), np.zeros((len(ts), 3, 3))
+    law.polyline_sample(tr.points_n, tr._cum, tr.speed_m_s, ts, P, V)
+    for k, t in enumerate(ts):
+        p, v = tr.at(t)
+        np.testing.assert_allclose(P[k], p, atol=1e-13)
+        np.testing.assert_allclose(V[k], v, atol=1e-15)
+    bt = BodyTrack(tr, np.array([1.2, 0.1, 0.7]), window_s=4.0)
+    law.body_track_sample(pts, tr._cum, tr.speed_m_s, bt.offset_F, bt.window_s, ts, P, V, Ra)
+    for k, t in enumerate(ts):
+        p, v = bt.at(t)
+        np.testing.assert_allclose(P[k], p, atol=1e-13)
+        np.testing.assert_allclose(V[k], v, atol=1e-15)
+        np.testing.assert_allclose(Ra[k], bt.attitude(t), atol=1e-15)
+
+
+def test_uturn_sampler_matches_both_references():
+    s = np.linspace(0.0, 30.0, 61)
+    track = np.column_stack([s, 2.0 * np.sin(s / 10.0), np.full_like(s, 15.0)])
+    ref = UTurnReference(track, 0.2, turn_s=60.0)
+    for r, cap in ((ref, math.inf), (ref.first_pass(), ref.pass_s)):
+        ts = _times(ref.duration_s)
+        ts = np.r_[ts, ref.pass_s, ref.pass_s + ref.turn_s, ref.pass_s + 0.5 * ref.turn_s]
+        P, V, Ra = np.zeros((len(ts), 3)), np.zeros((len(ts), 3)), np.zeros((len(ts), 3, 3))
+        law.uturn_sample(ref._P, ref._cum, ref.speed_m_s, ref.turn_s, ref.tangent_window_m, cap, ts, P, V, Ra)
+        for k, t in enumerate(ts):
+            p, v = r.at(t)
+            np.testing.assert_allclose(P[k], p, atol=1e-13)
+            np.testing.assert_allclose(V[k], v, atol=1e-15)
+            np.testing.assert_allclose(Ra[k], r.attitude(t), atol=1e-14)
+
+
+# ----------------------------------------------------------------------- the whole step
+
+
+class _Draw:
+    """An rng whose next standard normal is given."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def standard_normal(self):
+        return self.value
+
+
+def python_target(mode, wall, wf, p_ref, axis_ref, R_att, X_HF_d, offset):
+    """The head target as sim.inspection formed it before it was compiled."""
+    p_cam, axis = camera_reference(wall, wf, p_ref, axis_ref) if wall is not None else (p_ref, axis_ref)
+    if mode == law.MODE_ATTITUDE:
+        quat = wxyz(R_att @ X_HF_d.rotation.T)
+    elif mode == law.MODE_ALONG_WALL:
+        quat = wxyz(along_wall_rotation(axis) @ X_HF_d.rotation.T)
+    else:
+        quat = facing_attitude(axis)
+    return p_cam - quat_to_R(quat) @ offset, quat
+
+
+def python_step(plant, robot, pst, q, zeta, Omega, target, v_ref, X_HF_d, qd, v_c):
+    """One control step as sim.inspection ran it in Python (Pinocchio SE3, control.pose,
+    allocate_bounded, joint_pd, plant.step)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    X_HF = data.oMi[1].actInv(data.oMf[robot.link_frame_ids[2]])
+    p_d, quat_d = target
+    X_WF = pin.XYZQUATToSE3(q[:7]) * X_HF
+    X_WF_d = pin.SE3(quat_to_R(quat_d), p_d) * X_HF_d
+    nu_F = X_HF.inverse().action @ zeta[:6]
+    nu_F_d = np.concatenate([X_WF_d.rotation.T @ v_ref, np.zeros(3)])
+    M6, tau_ff, B6 = plant.control_terms(q, X_HF.action @ nu_F_d)
+    e_F = pose_error_body(X_WF.translation, wxyz(X_WF.rotation), X_WF_d.translation, wxyz(X_WF_d.rotation))
+    tau, pst = pose_pid(PoseGains.from_spec(robot.spec.control), pst, e_F, nu_F, nu_F_d, plant.dt, M6 @ X_HF.action, tau_ff, error_limit=(0.5, 0.3))
+    tb = plant.thrusters
+    res = allocate_bounded(B6, tau, tb.max_thrust_n, tb.alive, np.asarray(robot.spec.control.allocation_weights), preserve_direction=True, u_min=tb.min_thrust_n)
+    tau_j = joint_pd(JointGains.from_spec(robot.spec.control), q[7:], zeta[6:], qd)
+    st = plant.step(State(0.0, q, zeta, Omega), res.thrust, tau_j, v_c)
+    return st, pst, res, e_F, X_HF.action @ nu_F_d
+
+
+@pytest.mark.parametrize("mode", [law.MODE_ALONG_WALL, law.MODE_ATTITUDE, law.MODE_FACING])
+def test_chunk_steps_match_the_python_loop(robot, plant, mode):
+    """Five steps of run_chunk (wall plane sensed, a Gauss-Markov current, a slowed clock),
+    each from the Python loop's state, against the Python step: the wrench, rows, PID
+    integral and current to ~1e-12; the thrusts to 1e-3 N only, because the
+    direction-preserving allocation QP is ill-conditioned (a 1e-15 relative change of the
+    wrench moves saturated allocations by ~1e-5 N, measured); the integration of the compiled
+    thrusts to 1e-12."""
+    qd = np.asarray(robot.u_shape(), float)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(q_joints=qd))
+    X_HF_d = data.oMi[1].actInv(data.oMf[robot.link_frame_ids[2]])
+    cam = np.asarray(robot.spec.geometry.camera_position_m, float)
+    wall = WallFollowParams(standoff_m=2.0)
+    n_wall = np.array([0.1, -0.99, 0.05])
+    n_wall /= np.linalg.norm(n_wall)
+    wf = WallFollowState(n_wall, -10.0, 0.0)
+    cp = CurrentParams(mean_speed_m_s=0.1, std_m_s=0.03, time_constant_s=50.0, beta_rad=0.7)
+    tr = PolylineTrajectory(np.array([[0.0, 7.0, 10.0], [20.0, 7.5, 11.0]]), 0.3)
+    R_att = random_R() if mode == law.MODE_ATTITUDE else np.eye(3)
+    L, dt, rate = 5, plant.dt, 0.8
+    ts = 1.0 + dt * rate * np.arange(L + 1)
+    P, V = np.zeros((L, 3)), np.zeros((L, 3))
+    law.polyline_sample(tr.points_n, tr._cum, tr.speed_m_s, ts[:L], P, V)
+    axis_ref = np.array([0.0, 1.0, 0.0])
+    valid = mode != law.MODE_ATTITUDE  # the attitude mode flies without a sensed plane
+    target0 = python_target(mode, wall if valid else None, wf, P[0], axis_ref, R_att, X_HF_d, cam)
+    q0 = robot.configuration(target0[0] + [0.05, -0.1, 0.02], target0[1], qd + 0.02)
+    st = State(0.0, q0, RNG.normal(size=robot.nv) * 0.05, RNG.uniform(-30, 30, plant.thrusters.n))
+    normals = RNG.normal(size=L)
+    pg, jg, tb = PoseGains.from_spec(robot.spec.control), JointGains.from_spec(robot.spec.control), plant.thrusters
+    phi = math.exp(-dt / cp.time_constant_s)
+    cur = np.array([1.0, cp.mean_speed_m_s, cp.std_m_s, phi, math.sqrt(1 - phi * phi), cp.min_speed_m_s, cp.max_speed_m_s,
+                    math.cos(cp.beta_rad), math.sin(cp.beta_rad), 0.0])
+    X = robot.X_JL[2]
+    nv, r = robot.nv, plant.thrusters.n
+    pst, cs = PosePIDState(np.full(6, 0.01)), CurrentState(cp.mean_speed_m_s)
+    for k in range(L):
+        rows = [np.zeros(1), np.zeros((1, robot.nq)), np.zeros((1, r)), np.zeros((1, nv)), np.zeros((1, 6)),
+                np.zeros((1, r)), np.zeros((1, 6)), np.zeros(1)]
+        q, zeta, Omega, integral, v_c = st.q.copy(), st.zeta.copy(), st.Omega.copy(), pst.integral.copy(), np.zeros(3)
+        done, status, t, speed = law.run_chunk(
+            1, False, 0, q, zeta, Omega, st.t, integral, v_c, cs.speed_m_s, P[k:k + 1], V[k:k + 1],
+            axis_ref[None, :], R_att[None], ts[k:k + 1], np.array([rate]), rate,
+            mode, False, valid, n_wall, -10.0, 2.0, np.array(X_HF_d.rotation), np.array(X_HF_d.translation), cam,
+            robot.link_joint_ids[2] - 1, np.array(X.rotation), np.array(X.translation), plant._args, plant._thr_args,
+            np.stack([pg.kp, pg.ki, pg.kd]), 2.0, 0.5, 0.3,
+            (tb.min_thrust_n, tb.max_thrust_n, ~tb.alive, np.square(robot.spec.control.allocation_weights)),
+            np.array([jg.kp, jg.kd, jg.tau_max]), qd, dt, plant.substeps, cur, normals[k:k + 1], *rows,
+        )
+        assert (done, status) == (1, law.OK) and t == st.t + dt
+        target = python_target(mode, wall if valid else None, wf, P[k], axis_ref, R_att, X_HF_d, cam)
+        v_c_py = current_velocity_ned(cp, cs.speed_m_s)
+        np.testing.assert_allclose(v_c, v_c_py, atol=1e-16)
+        cs = current_step(cp, cs, dt, _Draw(normals[k]))
+        assert speed == cs.speed_m_s
+        _, pst, res, _, nu_cmd = python_step(plant, robot, pst, st.q, st.zeta, st.Omega, target, V[k] * rate, X_HF_d, qd, v_c_py)
+        u = rows[5][0]
+        np.testing.assert_allclose(rows[1][0], st.q, atol=0)
+        np.testing.assert_allclose(rows[3][0], st.zeta, atol=0)
+        np.testing.assert_allclose(rows[2][0], plant.thrust(st), atol=1e-13)
+        np.testing.assert_allclose(rows[4][0], nu_cmd, atol=1e-14)
+        np.testing.assert_allclose(rows[6][0], res.error, atol=1e-3)
+        np.testing.assert_allclose(plant.control_terms(st.q, nu_cmd)[2] @ u - rows[6][0], res.tau, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(u, res.thrust, atol=1e-3)
+        np.testing.assert_allclose(integral, pst.integral, atol=1e-14)
+        assert rows[7][0] == ts[k]
+        tau_j = joint_pd(jg, st.q[7:], st.zeta[6:], qd)
+        nxt = plant.step(st, u, tau_j, v_c_py)
+        np.testing.assert_allclose(q, nxt.q, atol=1e-12)
+        np.testing.assert_allclose(zeta, nxt.zeta, atol=1e-12)
+        np.testing.assert_allclose(Omega, nxt.Omega, atol=1e-10)
+        st = nxt
+
+
+def test_block_of_normals_is_the_stream_of_single_draws():
+    """run_inspection draws the current's normals per chunk (and the range fan's between
+    chunks): a block draw must equal the same number of single draws, and leave the stream
+    where they would."""
+    a, b = np.random.default_rng(4), np.random.default_rng(4)
+    block = a.standard_normal(50)
+    assert np.array_equal(block, [b.standard_normal() for _ in range(50)])
+    assert a.standard_normal() == b.standard_normal()
