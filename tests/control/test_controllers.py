@@ -394,3 +394,109 @@ def test_joint_pd_holds_a_shape_change(rm, plant):
     rel = np.linalg.norm(B_final - B_exact) / np.linalg.norm(B_exact)
     assert rel < 1e-2  # measured 0.0084
     assert np.linalg.norm(B_final - B_exact) < 0.02 * np.linalg.norm(B_straight - B_exact)
+
+
+# --- compiled forms (control.compiled): the Python functions above are the reference ---------
+def _random_quat(rng):
+    q = rng.standard_normal(4)
+    return q / np.linalg.norm(q)
+
+
+def test_compiled_speed_pid_matches_the_reference(rm, M6):
+    from seasnake.control.compiled import speed_pid_nb
+
+    g = SpeedGains.from_spec(rm.spec.control)
+    rng = np.random.default_rng(1)
+    st, x, out = SpeedPIDState.initial(), np.zeros(13), np.empty(6)
+    for k in range(50):
+        nu_cmd, nu, ff = rng.standard_normal(6), rng.standard_normal(6), rng.standard_normal(6)
+        use_ff = k % 3 != 0
+        tau, st = speed_pid(g, st, nu_cmd, nu, 0.02, M6, ff if use_ff else None)
+        speed_pid_nb(g.kp, g.ki, g.kd, x, nu_cmd, nu, 0.02, M6, ff, use_ff, out)
+        np.testing.assert_allclose(out, tau, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(x[:6], st.integral, rtol=1e-12, atol=1e-15)
+
+
+def test_compiled_path_control_matches_the_reference(rm, M6):
+    from seasnake.control.compiled import path_control_nb
+    from seasnake.control.path import PathControlState, PathGains, path_control
+
+    g = PathGains.from_spec(rm.spec.control)
+    gv = np.array([g.kp_u, g.ki_u, g.kp_att, g.ki_att, g.kd_att, g.kv_lateral, 1.0])
+    rng = np.random.default_rng(2)
+    st, x, out = PathControlState.initial(), np.zeros(4), np.empty(6)
+    for _ in range(60):  # large errors: the integrals reach their clamp
+        qd, q = _random_quat(rng), _random_quat(rng)
+        nu, v_r, ff = rng.standard_normal(6), rng.standard_normal(3), rng.standard_normal(6)
+        u_d = float(rng.uniform(0, 1))
+        tau, st = path_control(g, st, u_d, qd, q, nu, 0.5, M6, ff, v_r=v_r)
+        path_control_nb(gv, x, u_d, qd, q, nu, v_r, 0.5, M6, ff, out)
+        np.testing.assert_allclose(out, tau, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(x, [st.integral_u, *st.integral_att], rtol=1e-12, atol=1e-15)
+    assert np.any(np.abs(x) == 1.0)
+
+
+@pytest.mark.parametrize("error_limit", [None, (0.5, 0.3)])
+def test_compiled_pose_pid_matches_the_reference(rm, M6, error_limit):
+    from seasnake.control.compiled import pose_pid_nb
+
+    g = PoseGains.from_spec(rm.spec.control)
+    lim = np.array([2.0, *(error_limit or (0.0, 0.0))])
+    rng = np.random.default_rng(3)
+    st, x, a = PosePIDState.initial(), np.zeros(6), np.empty(6)
+    for _ in range(40):
+        e, nu, nu_d = 2 * rng.standard_normal(6), rng.standard_normal(6), rng.standard_normal(6)
+        tau, st = pose_pid(g, st, e, nu, nu_d, 0.3, M6, None, error_limit=error_limit)
+        pose_pid_nb(g.kp, g.ki, g.kd, lim, x, e.copy(), nu, nu_d, 0.3, a)
+        np.testing.assert_allclose(M6 @ a, tau, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(x, st.integral, rtol=1e-12, atol=1e-15)
+
+
+def test_compiled_joint_pd_matches_the_reference():
+    from seasnake.control.compiled import joint_pd_nb
+
+    g = JointGains(kp=2000.0, kd=100.0, tau_max=500.0)
+    rng = np.random.default_rng(4)
+    out = np.empty(8)
+    for _ in range(20):
+        q, qd, q_dot = 0.3 * rng.standard_normal(8), 0.3 * rng.standard_normal(8), rng.standard_normal(8)
+        joint_pd_nb(g.kp, g.kd, g.tau_max, q, q_dot, qd, out)
+        np.testing.assert_array_equal(out, joint_pd(g, q, q_dot, qd))
+
+
+@pytest.mark.parametrize("failed", [(), (7,)])
+def test_compiled_allocation_matches_the_reference(rm, failed):
+    from seasnake.control.allocation import allocate_pinv
+    from seasnake.control.compiled import allocate_nb
+
+    plant = Plant.create(rm, failed)
+    tb = plant.thrusters
+    w = np.asarray(rm.spec.control.allocation_weights, float)
+    _, _, B6 = plant.control_terms(rm.configuration(q_joints=rm.u_shape()), np.zeros(6))
+    rng = np.random.default_rng(5)
+    u, err = np.empty(tb.n), np.empty(6)
+    for scale in (1.0, 30.0, 300.0):  # feasible, partly saturated, far outside the envelope
+        tau = scale * rng.standard_normal(6)
+        ref = allocate_bounded(B6, tau, tb.max_thrust_n, tb.alive, w, preserve_direction=True, u_min=tb.min_thrust_n)
+        allocate_nb(0, B6, tau, tb.min_thrust_n, tb.max_thrust_n, tb.alive, w * w, u, err)
+        np.testing.assert_array_equal(u, ref.thrust)
+        np.testing.assert_allclose(err, ref.error, rtol=1e-12, atol=1e-12)
+        pinv = np.clip(allocate_pinv(B6, tau, tb.alive), tb.min_thrust_n, tb.max_thrust_n)
+        allocate_nb(1, B6, tau, tb.min_thrust_n, tb.max_thrust_n, tb.alive, w * w, u, err)
+        np.testing.assert_allclose(u, pinv, rtol=1e-12, atol=1e-11)
+
+
+def test_compiled_quaternion_of_a_rotation_matches_pinocchio():
+    import pinocchio as pin
+
+    from seasnake.control.compiled import R_to_quat_nb
+
+    rng = np.random.default_rng(6)
+    out = np.empty(4)
+    # random rotations and half turns (trace < 0: the branch on the largest diagonal entry)
+    Rs = [quat_to_R(_random_quat(rng)) for _ in range(50)]
+    Rs += [np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    for R in Rs:
+        R_to_quat_nb(R, out)
+        qq = pin.Quaternion(R)
+        np.testing.assert_allclose(out, [qq.w, qq.x, qq.y, qq.z], atol=1e-15)

@@ -65,3 +65,30 @@ def test_plain_los_keeps_the_analytic_offset_that_ilos_removes(runs):
         assert abs(ilos_end) < 0.05
     # along the current (leg 1) plain LOS has no steady offset
     assert abs(after_30m(runs["los"], 1)[-200:].mean()) < 0.1
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        LOSParams(lookahead_m=3.0, sigma_per_s=0.08, sigma_vertical_per_s=0.05, acceptance_radius_m=2.0),
+        LOSParams(lookahead_m=4.0, lookahead_min_m=1.0, lookahead_decay_per_m2=0.2, max_pitch_deg=30.0, carry_integral=False),
+    ],
+)
+def test_compiled_los_step_matches_los_step(params):
+    """guidance.los.los_step_nb (the engine's) against los_step along a wandering track over
+    a path with a vertical leg: every output, leg switches and the finish included."""
+    from seasnake.guidance.los import LOSState, los_arrays, los_step, los_step_nb
+
+    path = WaypointPath(np.array([[0.0, 0, 10], [20, 0, 10], [20, 0, 16], [20, 20, 12], [0, 20, 12]]))
+    arrays = los_arrays(params, path)
+    rng = np.random.default_rng(7)
+    ref, st, out = LOSState.initial(), np.zeros(3), np.empty(9)
+    track = np.concatenate([np.linspace(path.points_n[k], path.points_n[k + 1], 40) for k in range(path.n_legs)])
+    legs = set()
+    for p in track + rng.normal(0.0, 1.5, track.shape):
+        o, ref = los_step(params, ref, path, p, 0.1)
+        los_step_nb(*arrays, st, p, 0.1, out)
+        np.testing.assert_allclose(out, [o.U_d, *o.quat_d_wxyz, o.s_m, o.e_m, o.e_v_m, float(o.finished)], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(st, [ref.leg, ref.e_int, ref.v_int], rtol=1e-12, atol=1e-15)
+        legs.add(ref.leg)
+    assert legs == set(range(path.n_legs + 1))  # every leg flown, then finished

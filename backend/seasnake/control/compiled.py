@@ -128,11 +128,11 @@ def path_control_nb(g, x, u_d, quat_d, quat, nu, v_r, dt, M6, tau_ff, tau_out):
 
 
 @njit(cache=True)
-def pose_pid_nb(kp, ki, kd, lim, x, e_b, nu, nu_d, dt, tau_out, a_out):
+def pose_pid_nb(kp, ki, kd, lim, x, e_b, nu, nu_d, dt, a_out):
     """a_out (6,) = -(K_p e + K_d (nu - nu_d) + K_i int e) of eq. 3.13 (``pose_pid`` before the
     inertia). lim: [integral_limit, position error cap (m), attitude error cap (rad); cap on
-    if > 0]; e_b (6,) is capped in place; x (6,) integral in place. tau_out is not touched:
-    the caller maps a_out through its inertia (the control frame may not be the BODY frame)."""
+    if > 0]; e_b (6,) is capped in place; x (6,) integral in place. The caller maps a_out
+    through its inertia (the control frame need not be the BODY frame)."""
     if lim[1] > 0.0:
         for o, L in ((0, lim[1]), (3, lim[2])):
             n = np.sqrt(e_b[o] * e_b[o] + e_b[o + 1] * e_b[o + 1] + e_b[o + 2] * e_b[o + 2])

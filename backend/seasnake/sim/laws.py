@@ -189,7 +189,7 @@ def station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     e[4] = 2.0 * sign * (aw * qy - ax * qz + ay * qw + az * qx)
     e[5] = 2.0 * sign * (aw * qz + ax * qy - ay * qx + az * qw)
     a_F = np.empty(6)
-    pose_pid_nb(kp, ki, kd, lim, x, e, nu_F, np.zeros(6), dt, tau_c, a_F)
+    pose_pid_nb(kp, ki, kd, lim, x, e, nu_F, np.zeros(6), dt, a_F)
     # the link-frame acceleration in the head frame: Ad_HF a_F = [R a_v + p x (R a_w); R a_w]
     a_w = R_HF @ a_F[3:]
     a_H = np.empty(6)
