@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from seasnake.robot import build_model, eely500
+from seasnake.world import collision
 from seasnake.world.collision import (
     THRUSTER_POD_RADIUS_M,
     CollisionGeometryError,
@@ -245,6 +246,106 @@ def test_is_valid_agrees_with_clearance_near_a_rough_wall(x, e, d, euler, joints
         assert ROUGH.is_valid(q, margin)
     elif c.distance_m < margin - TOL:
         assert not ROUGH.is_valid(q, margin)
+
+
+def reference_clearance(col: TerrainCollider, q: np.ndarray) -> collision.Clearance:
+    """The exhaustive clearance before the cull (d437b36), kept verbatim as the second
+    algorithm: a collide test per capsule, then contacts or every capsule's exact distance."""
+    import coal
+
+    tfs = col._transforms(q)
+    colliding = [i for i, (g, tf) in enumerate(zip(col._geoms, tfs)) if col._collides(g, tf, col._collide_request)]
+    if colliding:
+        return col._penetration(colliding, tfs)
+    best = None
+    for i, (geom, tf) in enumerate(zip(col._geoms, tfs)):
+        result = coal.DistanceResult()
+        d = coal.distance(geom, tf, col._bvh, col._identity, col._distance_request, result)
+        if best is None or d < best[0]:
+            best = (d, i, result)
+    d, i, result = best
+    return collision.Clearance(
+        distance_m=float(d), link=i, point_robot_m=np.array(result.getNearestPoint1(), dtype=float),
+        point_terrain_m=np.array(result.getNearestPoint2(), dtype=float), penetrating=False,
+    )
+
+
+def assert_same_clearance(got: collision.Clearance, want: collision.Clearance):
+    assert (got.distance_m, got.link, got.penetrating) == (want.distance_m, want.link, want.penetrating)
+    np.testing.assert_array_equal(got.point_robot_m, want.point_robot_m)
+    np.testing.assert_array_equal(got.point_terrain_m, want.point_terrain_m)
+    assert [(c.link, c.face, c.depth_m) for c in got.contacts] == [(c.link, c.face, c.depth_m) for c in want.contacts]
+
+
+def wall_path(n: int, seed: int) -> list[np.ndarray]:
+    """Configurations along the rough wall (surface near x = 0, water toward -x): heading east
+    with a slow yaw and joint wave, 0.125 m apart (0.25 m/s sampled at 2 Hz), the head
+    swinging from 3 m off to 0.3 m beyond the surface and back (through contact), with a jump
+    to a random pose every 25 samples; then turning on the spot."""
+    rng = np.random.default_rng(seed)
+    qs = []
+    for k in range(n):
+        s = k / n
+        x = -3.0 + 3.3 * np.sin(np.pi * s) ** 4
+        yaw = np.pi / 2 + 0.3 * np.sin(7 * s)
+        joints = 0.4 * np.sin(9 * s + np.arange(8))
+        p = [x, -8.0 + 16.0 * s, 10.0 + np.sin(5 * s)]
+        if k % 25 == 24:
+            p, yaw, joints = [rng.uniform(-4, 0.5), rng.uniform(-8, 8), rng.uniform(6, 14)], rng.uniform(-np.pi, np.pi), rng.uniform(-1, 1, 8)
+        qs.append(RM.configuration(p, quat_wxyz(Rotation.from_euler("Z", yaw)), joints))
+    # then a full turn on the spot 3.2 m off the wall, bent: the head capsule's centre hardly
+    # moves while its ends swing (the rotation term of the bound; without it this part fails)
+    bent = 0.3 * np.sin(np.arange(8))
+    qs += [RM.configuration([-3.2, 0.0, 10.0], quat_wxyz(Rotation.from_euler("Z", 0.05 * k)), bent) for k in range(126)]
+    return qs
+
+
+def test_culled_clearance_equals_the_exhaustive_reference():
+    """Along a path that approaches the wall, crosses it and backs off, with jumps: the culled
+    query returns exactly the reference's distance, closest link, nearest points and contacts;
+    so does ``cull=False``."""
+    col = TerrainCollider(RM, rough_wall(n_triangles=3000, width_m=20.0, height_m=20.0, roughness_m=0.3, seed=3))
+    results = []
+    for q in wall_path(400, seed=1):
+        want = reference_clearance(col, q)
+        assert_same_clearance(col.clearance(q), want)
+        assert_same_clearance(col.clearance(q, cull=False), want)
+        results.append(want)
+    # the path covers all the cases: free far off, near contact, penetrating; several closest links
+    d = np.array([c.distance_m for c in results])
+    assert (d > 1.0).sum() > 100 and ((d > 0) & (d < 0.05)).sum() > 0 and (d <= 0).sum() > 10
+    assert len({c.link for c in results}) >= 3
+
+
+def test_the_cull_skips_most_capsules_along_a_smooth_path(monkeypatch):
+    """0.125 m between samples, heading along the wall with the nose turned 34 deg toward it
+    (as the wall mission's body): fewer than 2 exact distance queries per call instead of 5, no
+    collide test (the exhaustive path runs 5 of each). Parallel to the wall the three thruster
+    links tie and all three are queried."""
+    import coal
+
+    col = TerrainCollider(RM, plane_mesh([WALL_X, 0.0, 20.0], [-1.0, 0.0, 0.0], n_grid=31))
+    calls = {"distance": 0, "collide": 0}
+    real_distance, real_collide = coal.distance, coal.collide
+
+    def distance(*a):
+        calls["distance"] += 1
+        return real_distance(*a)
+
+    def collide(*a):
+        calls["collide"] += 1
+        return real_collide(*a)
+
+    monkeypatch.setattr(coal, "distance", distance)
+    monkeypatch.setattr(coal, "collide", collide)
+    n = 200
+    for k in range(n):
+        s = k / n
+        yaw = np.pi / 2 - 0.6 + 0.05 * np.sin(6 * s)
+        q = RM.configuration([WALL_X - 2.0 - 0.5 * np.sin(3 * s), -12 + 25 * s, 20.0], quat_wxyz(Rotation.from_euler("Z", yaw)))
+        assert col.clearance(q).link == 0
+    assert calls["collide"] == 0
+    assert calls["distance"] < 2 * n
 
 
 def test_bad_inputs_name_the_problem():

@@ -29,6 +29,19 @@ Clearance semantics
   triangle size (it may escape sideways through an edge) and is an indicator of how far the
   surface is crossed, not an intrusion depth into a solid.
 
+Culling (``clearance(q)``, default): only the capsules that can be the closest are queried.
+Each thread keeps, per capsule, the last distance it computed and the capsule's segment centre
+c and axis a then. A capsule's distance is 1-Lipschitz in its segment's points and every segment
+point moves by at most |c' - c| + h |a' - a| (h: half length), so d_i(q) >= d_i(then) - that:
+a lower bound L_i. Capsules are queried in increasing L_i and the rest skipped once L_i exceeds
+the best distance found (plus ``CULL_MARGIN_M``, which covers coal's GJK tolerance at both
+ends). If the best distance is within ``CULL_MARGIN_M`` of contact, the exhaustive path runs
+(the collide test per link first, as described above). So the minimum distance, the closest
+link (the lowest index among exact ties) and the nearest points are those of
+``clearance(q, cull=False)``, whatever sequence of configurations the caller asks about: the
+bounds hold for any jump, they only get looser. Along a trajectory sampled every 0.5 s most
+capsules are skipped and the per-link collide tests are not needed.
+
 Library choice: coal (3.0.3, the maintained successor of fcl that Pinocchio already depends on),
 not python-fcl: on a 1M-triangle wall it builds the BVH faster (4.1 s vs 5.0 s measured) and
 answers capsule distance queries faster (median 342 vs 405 us for 5 capsules), its
@@ -36,7 +49,8 @@ answers capsule distance queries faster (median 342 vs 405 us for 5 capsules), i
 and it takes numpy arrays directly.
 
 Thread safety: a ``TerrainCollider`` does not change after construction (but for a small
-lock-guarded cache of per-margin collision requests). The BVH and the capsule geometries are
+lock-guarded cache of per-margin collision requests and the thread-local distance memo of the
+clearance cull). The BVH and the capsule geometries are
 only read by queries, each query allocates its own coal result objects, and the Pinocchio
 ``Data`` used for forward kinematics is thread-local, so one collider may be shared by several
 threads. Queries hold the GIL (measured: two threads take as long as the same queries run in
@@ -62,6 +76,9 @@ from seasnake.robot.spec import RobotSpec
 THRUSTER_POD_RADIUS_M = 0.05
 # Contacts kept per colliding link when penetrating (coal stops enumerating triangles there).
 MAX_CONTACTS_PER_LINK = 64
+# m: slack of the clearance cull (module docstring): coal's distances are exact to its GJK
+# tolerance (1e-6 m), so a lower bound carried from an earlier query may be off by twice that.
+CULL_MARGIN_M = 1e-4
 
 
 class CollisionGeometryError(SeasnakeError, ValueError):
@@ -203,6 +220,7 @@ class TerrainCollider:
             X_JC = X_JL * pin.SE3(R_LC, np.array([c.offset_m, 0.0, 0.0]))
             frame_ids.append(self._model.addFrame(pin.Frame(f"capsule{c.link + 1}", jid, X_JC, pin.FrameType.OP_FRAME)))
         self._capsule_frame_ids = tuple(frame_ids)
+        self._half_length_m = np.array([c.half_length_m for c in self.capsules])
 
         vertices, faces = _mesh_arrays(mesh)
         t0 = time.perf_counter()
@@ -299,9 +317,45 @@ class TerrainCollider:
                 self._margin_requests[margin_m] = request
         return request
 
-    def clearance(self, q: np.ndarray) -> Clearance:
-        """Minimum signed robot-terrain distance for configuration ``q`` (nq,) (module docstring)."""
-        tfs = self._transforms(q)
+    def clearance(self, q: np.ndarray, *, cull: bool = True) -> Clearance:
+        """Minimum signed robot-terrain distance for configuration ``q`` (nq,) (module docstring).
+
+        cull: skip the capsules that cannot be the closest (default); False queries every
+        capsule (same result, kept for comparison).
+        """
+        X = self._capsule_placements(q)
+        tfs = [coal.Transform3s(x) for x in X]
+        if not cull:
+            return self._clearance_all(tfs)
+        centre = np.array([x.translation for x in X])  # (N, 3) segment centres, NED m
+        axis = np.array([x.rotation[:, 2] for x in X])  # (N, 3) unit segment axes
+        memo = getattr(self._local, "memo", None)  # (distance (N,), centre (N, 3), axis (N, 3))
+        if memo is None:
+            memo = self._local.memo = (np.full(len(X), -np.inf), centre.copy(), axis.copy())
+        known, c0, a0 = memo
+        lower = known - (np.linalg.norm(centre - c0, axis=1) + self._half_length_m * np.linalg.norm(axis - a0, axis=1))
+        best = None  # (distance, link, coal result)
+        for i in np.argsort(lower, kind="stable"):
+            if best is not None and lower[i] - CULL_MARGIN_M > best[0]:
+                break  # this and every later capsule are farther than the best one
+            result = coal.DistanceResult()
+            d = coal.distance(self._geoms[i], tfs[i], self._bvh, self._identity, self._distance_request, result)
+            known[i], c0[i], a0[i] = d, centre[i], axis[i]
+            if best is None or (d, i) < best[:2]:
+                best = (d, int(i), result)
+        d, i, result = best
+        if d <= CULL_MARGIN_M:  # touching or about to: the exhaustive path decides
+            return self._clearance_all(tfs)
+        return Clearance(
+            distance_m=float(d),
+            link=i,
+            point_robot_m=np.array(result.getNearestPoint1(), dtype=float),
+            point_terrain_m=np.array(result.getNearestPoint2(), dtype=float),
+            penetrating=False,
+        )
+
+    def _clearance_all(self, tfs: list[coal.Transform3s]) -> Clearance:
+        """Every capsule: a collide test each, then contacts or the exact distance each."""
         colliding = [i for i, (g, tf) in enumerate(zip(self._geoms, tfs)) if self._collides(g, tf, self._collide_request)]
         if colliding:
             return self._penetration(colliding, tfs)
