@@ -22,14 +22,15 @@ or by ``guarded_step`` (the same messages as before).
 
 Controller protocol (``sim.laws`` has the three laws: joystick speed PID, LOS + path control,
 station-keeping pose PID). A controller has:
-    law: an @njit function
+    law_id: which compiled law ``sim.laws.law_step`` runs:
         law(params, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row) -> code
         reading q (nq,), zeta (nv,) (the estimate), the current of the previous step v_c_prev_n
         (3,) NED (zero at the start), segment time t (s); writing nu_cmd (6,), tau_c (6,) N / N m
         BODY, B6 (6, r) and its own recorded columns ``row`` (k,). code: 0 go on, 1 finished
         (the row is recorded, nothing integrated after it), 2 Python work first (nothing
         written; ``on_event(state, t)`` is called and the step is retried).
-    params: a tuple of arrays the law reads (the controller may update them at its events)
+    params: ``sim.laws.pack``-ed flat arrays the law reads (updated by the controller at its
+        events)
     x: (n_x,) float array, the controller state, advanced in place (explicit: read it, copy it)
     columns: tuple of (name, width) of its recorded columns
     on_event(state, t): the Python work behind code 2
@@ -62,13 +63,14 @@ from seasnake.physics import kernel
 from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import Plant, State
 from seasnake.sim.guard import STEP_FAILURES, LoopGuard, guarded_step
+from seasnake.sim.laws import law_step
 
 # return codes of the compiled loop
 _DONE, _FINISHED, _LAW_EVENT, _GUARD, _STEP_FAILED = 0, 1, 2, 3, 4
 
 
 class Controller(Protocol):
-    law: Callable
+    law_id: int
     params: tuple
     x: np.ndarray
     columns: tuple
@@ -152,7 +154,7 @@ def _diverged(q, zeta, max_speed, max_rate) -> bool:
 
 @njit(cache=True)
 def _loop(
-    law, lp, x, q, zeta, Omega, q_hat, zeta_hat, truth, clock, i0, i_stop, n_rows, t0, dt, nsub,
+    law_id, lp, x, q, zeta, Omega, q_hat, zeta_hat, truth, clock, i0, i_stop, n_rows, t0, dt, nsub,
     guard_every, skip_guard_at, max_speed, max_rate,
     alloc_mode, u_min, u_max, alive, w2, jkp, jkd, jtau,
     shape_times, shapes, shape_offset,
@@ -185,7 +187,7 @@ def _loop(
         ks = 0
         while ks < shape_times.shape[0] and shape_times[ks] <= tm:
             ks += 1
-        code = law(lp, x, qm, zm, vc_prev, t, dt, chain, nu_cmd, tau_c, B6, COLS[i])
+        code = law_step(law_id, lp, x, qm, zm, vc_prev, t, dt, chain, nu_cmd, tau_c, B6, COLS[i])
         if code == _LAW_EVENT:
             status[1] = _LAW_EVENT
             return
@@ -398,7 +400,7 @@ def simulate(
         a = buf.arrays
         try:
             _loop(
-                controller.law, controller.params, controller.x, q, zeta, Omega, q_hat, zeta_hat, estimator is None,
+                controller.law_id, controller.params, controller.x, q, zeta, Omega, q_hat, zeta_hat, estimator is None,
                 clock, i, stop, n, t0, dt, plant.substeps, guard_every, skip_guard,
                 guard.max_speed_m_s if guard else 0.0, guard.max_rate_rad_s if guard else 0.0,
                 alloc_mode, tb.min_thrust_n, tb.max_thrust_n, tb.alive, w2, jg.kp, jg.kd, jg.tau_max,

@@ -10,6 +10,12 @@ parameters and explicit state, built from the robot file.
 
 Every law calls ``kernel.control_terms`` at the state (M6, tau_ff at its feed-forward
 velocity, B6) and leaves allocation and the joint PD to the engine.
+
+The engine calls ``law_step(law_id, params, ...)``, which branches to the law: a law passed
+to the compiled loop as a function argument would be specialised per process and defeat
+numba's on-disk cache (20 s of compilation at every start). So the parameters of every law
+have one numba type, ``N_PARAMS`` flat float arrays (``pack``), and a new law gets an id
+here.
 """
 
 from __future__ import annotations
@@ -36,6 +42,15 @@ from seasnake.physics.simulator import Plant, State
 RESATURATE_RAD = 0.02
 """A joint move (rad) since the last saturation that makes the joystick law recompute it."""
 
+N_PARAMS = 10
+JOYSTICK, PATH, STATION = 0, 1, 2
+
+
+def pack(*arrays) -> tuple:
+    """The law parameters as N_PARAMS flat, contiguous float arrays (unused ones empty)."""
+    flat = tuple(np.ascontiguousarray(a, dtype=float).ravel() for a in arrays)
+    return flat + (np.zeros(0),) * (N_PARAMS - len(flat))
+
 
 @njit(cache=True)
 def _copy_terms(q, nu_ff, chain, tau_ff_out, B6):
@@ -50,10 +65,12 @@ def _copy_terms(q, nu_ff, chain, tau_ff_out, B6):
 # --- joystick ---------------------------------------------------------------------------
 @njit(cache=True)
 def joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
-    """p = (kp, ki, kd, flags [feedforward, saturate], seg_t (S, 2) s, seg_nu (S, 6), sat),
-    sat (8 + n_joints,) = [segment saturated for (-2: none), segment asked for, nu_sat (6)..]
+    """p = (kp, ki, kd, flags [feedforward, saturate], seg_t (S, 2) s, seg_nu (S, 6), sat)
+    flat, sat (8 + n_joints,) = [segment saturated for (-2: none), segment asked for, nu_sat (6)..]
     then the joint angles it was computed at; x (13,) the speed PID's state."""
-    kp, ki, kd, flags, seg_t, seg_nu, sat = p
+    kp, ki, kd, flags, sat = p[0], p[1], p[2], p[3], p[6]
+    seg_t = p[4].reshape((p[4].size // 2, 2))
+    seg_nu = p[5].reshape((p[5].size // 6, 6))
     j = -1
     for s in range(seg_t.shape[0]):
         if seg_t[s, 0] <= t < seg_t[s, 1]:
@@ -82,7 +99,7 @@ class JoystickController:
     """Joystick schedule + speed PID (``sim.joystick`` for the settings)."""
 
     columns = ()
-    law = joystick_law
+    law_id = JOYSTICK
 
     def __init__(self, plant: Plant, schedule, feedforward: bool | None = None, saturate: bool | None = None):
         spec = plant.robot.spec
@@ -95,13 +112,13 @@ class JoystickController:
         seg_nu = np.array([joystick_to_nu_cmd(sg.k_js, np.asarray(s.command, float)) for s in schedule]).reshape(-1, 6)
         sat_arr = np.zeros(8 + plant.robot.n_joints)
         sat_arr[0] = -2.0
-        self.params = (sg.kp, sg.ki, sg.kd, np.array([float(ff), float(sat)]), seg_t, seg_nu, sat_arr)
+        self.params = pack(sg.kp, sg.ki, sg.kd, np.array([float(ff), float(sat)]), seg_t, seg_nu, sat_arr)
         self.x = np.zeros(13)
 
     def on_event(self, state: State, t: float) -> None:
         """Saturate the raw command of the segment the law asked for (the thrusters' reach in
         the current shape, ``attainable_command``)."""
-        sat, seg_nu = self.params[6], self.params[5]
+        sat, seg_nu = self.params[6], self.params[5].reshape(-1, 6)
         j = int(sat[1])
         nu_raw = seg_nu[j]
         plant, tb = self.plant, self.plant.thrusters
@@ -118,9 +135,11 @@ class JoystickController:
 # --- waypoints: LOS + path control ---------------------------------------------------------
 @njit(cache=True)
 def path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
-    """p = (los arrays (8, ``los_arrays``), path gains (7,)); x (7,) = [LOS leg, e_int, v_int;
+    """p = (los arrays (8, ``los_arrays``), path gains (7,)) flat; x (7,) = [LOS leg, e_int, v_int;
     path control integrals (4)]; row <- [cross-track e, vertical-track e_v, along-track s, leg]."""
-    points, R_legs, lengths, pi_h, pi_v, tangents, radii, prm, gains = p
+    lengths, pi_h, pi_v, radii, prm, gains = p[2], p[3], p[4], p[6], p[7], p[8]
+    n = lengths.size
+    points, R_legs, tangents = p[0].reshape((n + 1, 3)), p[1].reshape((n, 3, 3)), p[5].reshape((n, 3))
     out = np.empty(9)
     los_step_nb(points, R_legs, lengths, pi_h, pi_v, tangents, radii, prm, x[0:3], q[:3], dt, out)
     quat = np.empty(4)
@@ -143,12 +162,12 @@ class PathController:
     """Follow a WaypointPath with (I)LOS and the path controller."""
 
     columns = (("cross_track", 1), ("vertical_track", 1), ("along_track", 1), ("leg", 1))
-    law = path_law
+    law_id = PATH
 
     def __init__(self, plant: Plant, path: WaypointPath, los: LOSParams, integral_limit: float = 1.0):
         g = PathGains.from_spec(plant.robot.spec.control)
         gains = np.array([g.kp_u, g.ki_u, g.kp_att, g.ki_att, g.kd_att, g.kv_lateral, integral_limit])
-        self.params = (*los_arrays(los, path), gains)
+        self.params = pack(*los_arrays(los, path), gains)
         self.x = np.zeros(7)
 
     def on_event(self, state: State, t: float) -> None:  # the law never asks
@@ -159,9 +178,10 @@ class PathController:
 @njit(cache=True)
 def station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
     """p = (kp, ki, kd (6,), limits (3,) as ``pose_pid_nb``, link [body index], R_JL (3,3),
-    p_JL (3,) the link frame in its body's joint frame, p_d_n (3,), quat_d (4,) w x y z);
+    p_JL (3,) the link frame in its body's joint frame, p_d_n (3,), quat_d (4,) w x y z) flat;
     x (6,) the integral; row <- p_link_n (3,) NED m, the controlled link's centre."""
-    kp, ki, kd, lim, link, R_JL, p_JL, p_d, quat_d = p
+    kp, ki, kd, lim, link, p_JL, p_d, quat_d = p[0], p[1], p[2], p[3], p[4], p[6], p[7], p[8]
+    R_JL = p[5].reshape((3, 3))
     parent, E, r, axis = chain[0], chain[1], chain[2], chain[3]
     Rb, pb, _, _, _ = kernel.chain_kinematics(q, zeta, parent, E, r, axis)
     b = int(link[0])
@@ -212,7 +232,7 @@ class StationController:
     """Hold the pose of link ``control_link`` (1-based) where it is in configuration q_d."""
 
     columns = (("p_link_n", 3),)
-    law = station_law
+    law_id = STATION
 
     def __init__(self, plant: Plant, q_d: np.ndarray, control_link: int = 3,
                  error_limit: tuple[float, float] | None = (0.5, 0.3), integral_limit: float = 2.0):
@@ -225,10 +245,20 @@ class StationController:
         X_JL = robot.X_JL[control_link - 1]
         lim = np.array([integral_limit, *(error_limit if error_limit is not None else (0.0, 0.0))])
         body = robot.link_joint_ids[control_link - 1] - 1
-        self.params = (g.kp, g.ki, g.kd, lim, np.array([float(body)]), np.ascontiguousarray(X_JL.rotation),
+        self.params = pack(g.kp, g.ki, g.kd, lim, np.array([float(body)]), X_JL.rotation,
                        np.array(X_JL.translation, float), np.array(X_WF_d.translation, float),
                        np.array([qq.w, qq.x, qq.y, qq.z]))
         self.x = np.zeros(6)
 
     def on_event(self, state: State, t: float) -> None:
         raise AssertionError("station_law has no Python events")
+
+
+@njit(cache=True)
+def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+    """The law ``law_id`` (``sim.engine`` for the arguments and the return code)."""
+    if law_id == JOYSTICK:
+        return joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+    if law_id == PATH:
+        return path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+    return station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
