@@ -49,3 +49,65 @@ def test_arc_lengths_computed_once_and_read_only():
         p, v = tr.at(t)
         np.testing.assert_allclose(p, P[k] + (P[k + 1] - P[k]) * (s - cum[k]) / (cum[k + 1] - cum[k]), atol=1e-9)
         assert abs(np.linalg.norm(v) - 0.3) < 1e-12
+
+
+class Watched(np.ndarray):
+    """An array that logs what is done with it: element reads (how many values) and whole-array
+    operations (ufuncs, numpy functions), so a test can tell O(1) access from O(n) work."""
+
+    log: list = []
+
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        Watched.log.append(("whole", f"{ufunc.__name__}.{method}"))
+        return getattr(ufunc, method)(*(np.asarray(x) if isinstance(x, Watched) else x for x in inputs), **kwargs)
+
+    def __array_function__(self, func, types, args, kwargs):
+        Watched.log.append(("whole", func.__name__))
+        return func(*(np.asarray(x) if isinstance(x, Watched) else x for x in args), **kwargs)
+
+    def __getitem__(self, key):
+        out = np.asarray(self)[key]
+        Watched.log.append(("read", np.size(out)))
+        return out
+
+    def copy(self, *a, **k):
+        Watched.log.append(("whole", "copy"))
+        return np.asarray(self).copy(*a, **k)
+
+
+def test_reference_work_per_call_is_logarithmic_in_the_waypoint_count():
+    """At 200 000 waypoints, ``at`` (and BodyTrack's ``at`` / ``attitude``) touches the arc
+    lengths and waypoints only through one binary search and a few element reads per call, and
+    allocates nothing of the waypoints' size (an O(n) temporary would be 1.6 MB)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(1)
+    n = 200_000
+    P = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    tr = PolylineTrajectory(P, 0.3)
+    object.__setattr__(tr, "_cum", tr._cum.view(Watched))
+    object.__setattr__(tr, "points_n", tr.points_n.view(Watched))
+    track = BodyTrack(tr, np.array([2.6, 0.0, 0.5]))
+    times = np.concatenate([rng.uniform(0, tr.duration_s, 200), [0.0, -1.0, tr.duration_s, tr.duration_s + 5.0]])
+    calls = [tr.at, track.at, track.attitude]
+    tracemalloc.start()
+    try:
+        for fn in calls:
+            for t in times:
+                Watched.log.clear()
+                tracemalloc.reset_peak()
+                before = tracemalloc.get_traced_memory()[0]
+                fn(float(t))
+                peak = tracemalloc.get_traced_memory()[1] - before
+                whole = [op for kind, op in Watched.log if kind == "whole"]
+                reads = sum(size for kind, size in Watched.log if kind == "read")
+                per_at = 1 if fn is tr.at else 3  # BodyTrack calls at up to three times
+                assert set(whole) <= {"searchsorted"} and len(whole) <= per_at, (fn, t, whole)
+                assert reads <= 16 * per_at, (fn, t, reads)
+                assert peak < 16_000, (fn, t, peak)
+    finally:
+        tracemalloc.stop()
+    # and the watched arrays give the same answer as plain ones (the test watches real calls)
+    plain = PolylineTrajectory(P, 0.3)
+    for t in times[:20]:
+        np.testing.assert_array_equal(tr.at(t)[0], plain.at(t)[0])

@@ -1,10 +1,10 @@
 """``seasnake bench``: speed figures on this machine, as medians over repeated runs.
 
 One module per group under this package (``core``, ``mission``, ``exports``, ``store``,
-``planning``, ``viewer``); the collision, coverage, LOS and camera figures come from the bench
-functions their own modules keep (``world.collision``, ``world.coverage``, ``guidance.los``,
-``guidance.camera``). Every group returns a flat dict of floats; ``run`` prefixes each key
-with the group name unless it already starts with it.
+``planning``, ``viewer``; ``world`` holds the ``collision``, ``coverage`` and ``trajectory``
+groups); the LOS and camera figures come from the bench functions their own modules keep
+(``guidance.los``, ``guidance.camera``). Every group returns a flat dict of floats; ``run``
+prefixes each key with the group name unless it already starts with it.
 """
 
 from __future__ import annotations
@@ -28,17 +28,17 @@ def machine() -> dict:
 def _world_benches() -> dict[str, Callable[[], dict[str, float]]]:
     """The groups after ``core``, in the order ``run`` times them (imported late: each pulls in
     its part of the package)."""
-    from seasnake.bench import exports, mission, planning, store, viewer
+    from seasnake.bench import exports, mission, planning, store, viewer, world
     from seasnake.guidance import camera, los
-    from seasnake.world import collision, coverage
 
     return {
         "mission": mission.bench,
         "exports": exports.bench,
         "store": store.bench,
-        "collision": collision.bench,
+        "collision": world.collision,
         "planning": planning.bench,
-        "coverage": coverage.bench,
+        "coverage": world.coverage,
+        "trajectory": world.trajectory,
         "los": los.bench,
         "camera": camera.bench,
         "viewer": viewer.bench,

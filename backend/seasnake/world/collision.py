@@ -399,7 +399,7 @@ class TerrainCollider:
         )
 
 
-# -- bench ------------------------------------------------------------------------------------
+# -- test and bench meshes ------------------------------------------------------------------
 def rough_wall(n_triangles: int = 1_000_000, width_m: float = 100.0, height_m: float = 50.0,
                roughness_m: float = 0.3, seed: int = 0) -> trimesh.Trimesh:
     """A vertical rough wall facing south (-x) with about ``n_triangles`` faces, NED metres.
@@ -416,50 +416,3 @@ def rough_wall(n_triangles: int = 1_000_000, width_m: float = 100.0, height_m: f
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     faces = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return trimesh.Trimesh(vertices, faces, process=False)
-
-
-def bench(n_queries: int = 200, seed: int = 0) -> dict[str, float]:
-    """Whole-robot clearance and validity queries on a seeded 1M-triangle rough wall.
-
-    Poses: head 1-4 m south of the wall (x < 0), heading east along it with yaw, pitch and
-    joint angles within +-10 deg, depth 5-45 m. Times in microseconds (median, p95 over
-    ``n_queries``), BVH build in seconds.
-    """
-    from scipy.spatial.transform import Rotation
-
-    from seasnake.robot import build_model, eely500
-
-    rm = build_model(eely500())
-    mesh = rough_wall(seed=seed)
-    collider = TerrainCollider(rm, mesh)
-    rng = np.random.default_rng(seed + 1)
-    small = np.radians(10.0)
-    qs = []
-    for _ in range(n_queries):
-        p = [-rng.uniform(1.0, 4.0), rng.uniform(-30.0, 30.0), rng.uniform(5.0, 45.0)]
-        yaw, pitch = np.pi / 2 + rng.uniform(-small, small), rng.uniform(-small, small)
-        xyzw = Rotation.from_euler("ZY", [yaw, pitch]).as_quat()
-        qs.append(rm.configuration(p, xyzw[[3, 0, 1, 2]], rng.uniform(-small, small, rm.n_joints)))
-
-    def timed(fn) -> np.ndarray:
-        out = np.empty(len(qs))
-        for k, q in enumerate(qs):
-            t0 = time.perf_counter()
-            fn(q)
-            out[k] = time.perf_counter() - t0
-        return out * 1e6
-
-    clearances = [collider.clearance(q) for q in qs]  # warm-up, and the penetrating share
-    t_clear = timed(collider.clearance)
-    t_valid = timed(collider.is_valid)
-    t_margin = timed(lambda q: collider.is_valid(q, 0.5))
-    return {
-        "wall_triangles": float(collider.n_triangles),
-        "bvh_build_s": float(collider.build_time_s),
-        "clearance_query_median_us": float(np.median(t_clear)),
-        "clearance_query_p95_us": float(np.percentile(t_clear, 95)),
-        "is_valid_median_us": float(np.median(t_valid)),
-        "is_valid_margin_0p5m_median_us": float(np.median(t_margin)),
-        "bench_poses_penetrating_fraction": float(np.mean([c.penetrating for c in clearances])),
-        "n_queries": float(len(qs)),
-    }

@@ -26,8 +26,6 @@ O(1).
 from __future__ import annotations
 
 import math
-import statistics
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -424,7 +422,7 @@ class CoverageMap:
         return out
 
 
-# ---------------------------------------------------------------------------- bench
+# ---------------------------------------------------------------------------- test and bench meshes
 
 
 def grid_wall(width_m: float, height_m: float, nx: int, nz: int, x_m: float = 0.0) -> trimesh.Trimesh:
@@ -438,40 +436,3 @@ def grid_wall(width_m: float, height_m: float, nx: int, nz: int, x_m: float = 0.
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return trimesh.Trimesh(verts, faces, process=False)
-
-
-def bench(repeats: int = 7) -> dict[str, float]:
-    """Ray throughput and coverage-update cost on a ~100k-triangle wall.
-
-    Wall: 7.6 m x 7.6 m, 224 x 224 quads = 100,352 triangles (0.034 m cells), all of them
-    targets; camera 2 m in front looking at it head-on, so ~10k target faces lie in view.
-    Keys: ``raycast_rays_per_s`` (median over repeats of 200k rays into the wall, default
-    engine), ``coverage_update_median_ms`` (one update with the default 4 samples per face),
-    ``coverage_faces_in_view``, ``mesh_triangles``, and ``raycast_engine_is_embree`` (1.0/0.0).
-    """
-    mesh = grid_wall(7.6, 7.6, 224, 224, x_m=2.0)
-    caster = RayCaster(mesh)
-    rng = np.random.default_rng(0)
-    k = 200_000
-    d = np.column_stack([np.ones(k), rng.uniform(-1.5, 1.5, k), rng.uniform(-1.5, 1.5, k)])
-    caster.first_hits(np.zeros(3), d[:1000])  # the first query builds the BVH
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        caster.first_hits(np.zeros(3), d)
-        times.append(time.perf_counter() - t0)
-    cov = CoverageMap(mesh, camera=CameraModel(), caster=caster)
-    X = np.eye(4)
-    upd = []
-    for _ in range(repeats):
-        cov.reset()
-        t0 = time.perf_counter()
-        cov.update(X)
-        upd.append(time.perf_counter() - t0)
-    return {
-        "raycast_rays_per_s": k / statistics.median(times),
-        "coverage_update_median_ms": 1e3 * statistics.median(upd),
-        "coverage_faces_in_view": float(np.count_nonzero(cov.view_count)),
-        "mesh_triangles": float(len(mesh.faces)),
-        "raycast_engine_is_embree": float(caster.engine == "embree"),
-    }
