@@ -32,20 +32,6 @@ def _mat6_vec(M, a, out):
 
 
 @njit(cache=True)
-def quat_to_R_nb(w, x, y, z, R):
-    """R (3,3) <- rotation BODY -> NED of the unit quaternion (w, x, y, z) (as ``quat_to_R``)."""
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-
-
-@njit(cache=True)
 def R_to_quat_nb(R, out):
     """out (4,) <- (w, x, y, z) of a rotation matrix, Eigen's algorithm (as pin.Quaternion(R))."""
     t = R[0, 0] + R[1, 1] + R[2, 2]

@@ -93,6 +93,15 @@ class ShapeSchedule:
         require_finite("desired joint angles", q)
         return ShapeSchedule(np.zeros(0), q[None, :].copy())
 
+    @staticmethod
+    def from_changes(base, changes) -> "ShapeSchedule":
+        """base (n_joints,) rad, changes: (time_s, (n_joints,) rad) pairs in any order (a
+        mission's joint schedule); later changes at equal times win, as searchsorted does."""
+        ordered = sorted(changes, key=lambda c: c[0])
+        shapes = np.array([base, *(q for _, q in ordered)], float)
+        require_finite("desired joint angles", shapes)
+        return ShapeSchedule(np.array([t for t, _ in ordered], float), shapes)
+
     def shifted(self, offset_s: float) -> "ShapeSchedule":
         return ShapeSchedule(self.times_s, self.shapes, float(offset_s))
 
@@ -284,6 +293,7 @@ class _Current:
     direction: np.ndarray
     rng: np.random.Generator | None
     normals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    shared: bool = False  # the rng is the caller's (see reserve)
 
     @staticmethod
     def of(disturbance, seed: int, dt: float) -> "_Current":
@@ -294,7 +304,7 @@ class _Current:
             d = np.array([math.cos(a) * math.cos(b), math.sin(b), math.sin(a) * math.cos(b)])
             cur = np.array([p.mean_speed_m_s, p.mean_speed_m_s, phi, p.std_m_s * math.sqrt(1.0 - phi * phi),
                             p.min_speed_m_s, p.max_speed_m_s, 0.0])
-            return _Current(1, np.zeros(3), cur, d, np.random.default_rng(seed))
+            return _Current(1, np.zeros(3), cur, d, np.random.default_rng(seed), shared=isinstance(seed, np.random.Generator))
         vc = np.zeros(3) if disturbance is None else np.asarray(disturbance, float).reshape(3).copy()
         require_finite("ocean current v_c_n", vc)
         return _Current(0, vc, np.zeros(7), np.zeros(3), None)
@@ -306,7 +316,10 @@ class _Current:
         pos = int(self.cur[6])
         left = self.normals[pos:] if pos < self.normals.size else np.zeros(0)
         if left.size < steps:
-            self.normals = np.concatenate([left, self.rng.standard_normal(max(steps - left.size, 256))])
+            # a stream the caller shares (seed given as a Generator) is drawn only as far as the
+            # next event, so the caller's own draws there stay in stream order
+            more = steps - left.size if self.shared else max(steps - left.size, 256)
+            self.normals = np.concatenate([left, self.rng.standard_normal(more)])
             self.cur[6] = 0.0
 
 
@@ -342,7 +355,7 @@ def simulate(
         shape = ShapeSchedule.fixed(shape)
     py_shape = not isinstance(shape, ShapeSchedule)
     sched = ShapeSchedule.fixed(shape(0.0)) if py_shape else shape
-    shapes = np.array(sched.shapes, float)
+    shapes = np.asarray(sched.shapes, dtype=float)  # read in place: a caller may move the shape at its events
     cur = _Current.of(disturbance, seed, dt)
 
     q, zeta, Omega = state0.q.copy(), state0.zeta.copy(), state0.Omega.copy()

@@ -3,7 +3,7 @@ speed controller -> allocation -> thrusters -> dynamics, with the joint PD holdi
 
 Each step of ``plant.dt``: measure (perfect state, as in the thesis), compute nu_cmd from
 the joystick schedule, tau_c from the speed PID, thrusts from the allocator, joint torques
-from the joint PD, then integrate. Results go into preallocated, named arrays.
+from the joint PD, then integrate: ``sim.engine.simulate`` with ``sim.laws.JoystickController``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import Plant, State
-from seasnake.sim.engine import simulate
+from seasnake.sim.engine import Trace, simulate
 from seasnake.sim.guard import LoopGuard
 from seasnake.sim.laws import JoystickController
 
@@ -53,28 +53,9 @@ class ClosedLoopSettings:
     seed: int = 0  # for the current process
 
 
-@dataclass(frozen=True)
-class JoystickRun:
-    """Named time series of one run; every array has the time axis first (n samples)."""
-
-    t: np.ndarray  # (n,) s
-    q: np.ndarray  # (n, nq) configuration (p_n, quaternion xyzw, joints)
-    zeta: np.ndarray  # (n, nv) [nu; joint rates]
-    nu_cmd: np.ndarray  # (n, 6) commanded body velocity
-    tau_c: np.ndarray  # (n, 6) commanded BODY wrench
-    thrust_cmd: np.ndarray  # (n, r) allocated thrust, N
-    thrust: np.ndarray  # (n, r) produced thrust, N
-    alloc_error: np.ndarray  # (n, 6) B u - tau_c
-    joint_torque: np.ndarray  # (n, n_joints) N m
-    stop_reason: str | None = None  # set when the loop stopped early (cancelled, diverged)
-
-    @property
-    def p_n(self) -> np.ndarray:
-        return self.q[:, :3]
-
-    @property
-    def nu(self) -> np.ndarray:
-        return self.zeta[:, :6]
+JoystickRun = Trace
+"""A joystick run is the engine's Trace (t, q, zeta, nu_cmd, tau_c, thrust_cmd, thrust,
+alloc_error, joint_torque, stop_reason; ``sim.engine.Trace``)."""
 
 
 def run_joystick(
@@ -100,11 +81,7 @@ def run_joystick(
     state: State = plant.initial_state(q0) if state0 is None else state0
     ctrl = JoystickController(plant, schedule, settings.feedforward, settings.saturate_command)
     disturbance = settings.current if settings.current is not None else settings.v_c_n
-    tr = simulate(
+    return simulate(
         plant, ctrl, duration_s, state0=state, guard=guard, disturbance=disturbance, seed=settings.seed,
         shape=qd if shape_at is None else shape_at, allocator=settings.allocator,
-    )
-    return JoystickRun(
-        t=tr.t, q=tr.q, zeta=tr.zeta, nu_cmd=tr.nu_cmd, tau_c=tr.tau_c, thrust_cmd=tr.thrust_cmd, thrust=tr.thrust,
-        alloc_error=tr.alloc_error, joint_torque=tr.joint_torque, stop_reason=tr.stop_reason,
     )

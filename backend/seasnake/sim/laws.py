@@ -29,7 +29,6 @@ from seasnake.control.compiled import (
     R_to_quat_nb,
     path_control_nb,
     pose_pid_nb,
-    quat_to_R_nb,
     speed_pid_nb,
 )
 from seasnake.control.path import PathGains
@@ -38,12 +37,13 @@ from seasnake.control.speed import SpeedGains, attainable_command, drag_exponent
 from seasnake.guidance.los import LOSParams, WaypointPath, los_arrays, los_step_nb
 from seasnake.physics import kernel
 from seasnake.physics.simulator import Plant, State
+from seasnake.sim.inspection_law import inspection_law
 
 RESATURATE_RAD = 0.02
 """A joint move (rad) since the last saturation that makes the joystick law recompute it."""
 
 N_PARAMS = 10
-JOYSTICK, PATH, STATION = 0, 1, 2
+JOYSTICK, PATH, STATION, INSPECTION = 0, 1, 2, 3  # INSPECTION: sim.inspection_law
 
 
 def pack(*arrays) -> tuple:
@@ -149,8 +149,7 @@ def path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
     nu_cmd[0] = out[0]
     tau_ff = np.empty(6)
     M6 = _copy_terms(q, nu_cmd, chain, tau_ff, B6)
-    R = np.empty((3, 3))
-    quat_to_R_nb(quat[0], quat[1], quat[2], quat[3], R)
+    R = kernel._quat_xyzw_to_R(q[3], q[4], q[5], q[6])
     v_r = zeta[:3] - np.dot(R.T, v_c_prev_n)
     path_control_nb(gains, x[3:7], out[0], out[1:5], quat, zeta[:6], v_r, dt, M6, tau_ff, tau_c)
     row[0], row[1], row[2] = out[6], out[7], out[5]
@@ -197,8 +196,7 @@ def station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     nu_F[3:] = R_HF.T @ w
     quat = np.empty(4)
     R_to_quat_nb(R_WF, quat)
-    R = np.empty((3, 3))
-    quat_to_R_nb(quat[0], quat[1], quat[2], quat[3], R)
+    R = kernel._quat_xyzw_to_R(quat[1], quat[2], quat[3], quat[0])
     e = np.empty(6)
     e[:3] = R.T @ (p_WF - p_d)
     aw, ax, ay, az = quat_d[0], -quat_d[1], -quat_d[2], -quat_d[3]
@@ -261,4 +259,6 @@ def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6,
         return joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     if law_id == PATH:
         return path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+    if law_id == INSPECTION:
+        return inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     return station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)

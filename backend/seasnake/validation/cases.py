@@ -21,7 +21,9 @@ from seasnake.physics.hydro import LinkHydro
 from seasnake.physics.simulator import Plant
 from seasnake.robot.model import RobotModel, build_model
 from seasnake.robot.spec import HYDRO_PROFILES, RobotSpec, eely500
-from seasnake.sim.joystick import ClosedLoopSettings, JoystickRun, run_joystick, thesis_schedule
+from seasnake.sim.engine import Trace, simulate
+from seasnake.sim.joystick import thesis_schedule
+from seasnake.sim.laws import JoystickController
 
 AXES = ("surge", "sway", "heave")
 SHAPES = ("straight", "U")
@@ -73,29 +75,34 @@ def initial_configuration(robot: RobotModel, shape: str) -> np.ndarray:
 
 def run_case(
     case: Case, robot: RobotModel | None = None, plant_kw: dict | None = None, duration_s: float = DURATION_S
-) -> JoystickRun:
+) -> Trace:
     robot = robot or build_model(eely500())
     plant = Plant.create(robot, case.failed, **(plant_kw or {}))
     schedule = thesis_schedule(AXES.index(case.axis), COMMAND_S, REST_S, LEAD_S)
-    settings = ClosedLoopSettings(shape_joints(robot, case.shape), feedforward=case.feedforward)
-    return run_joystick(plant, schedule, duration_s, settings, initial_configuration(robot, case.shape))
+    return _fly(plant, schedule, duration_s, case.shape, case.feedforward)
 
 
-def run_rest(shape: str, robot: RobotModel, duration_s: float = DURATION_S) -> JoystickRun:
+def _fly(plant: Plant, schedule, duration_s: float, shape: str, feedforward: bool | None = None) -> Trace:
+    """One case through the engine: joystick speed PID, from rest in the case's shape."""
+    q0 = initial_configuration(plant.robot, shape)
+    ctrl = JoystickController(plant, schedule, feedforward)
+    return simulate(plant, ctrl, duration_s, state0=plant.initial_state(q0), shape=shape_joints(plant.robot, shape))
+
+
+def run_rest(shape: str, robot: RobotModel, duration_s: float = DURATION_S) -> Trace:
     """The same closed loop with the joystick released throughout: the drift of the unforced
     robot (in U-shape, the swing toward finding 5's rest tilt) against which a case's
     rotations are read."""
-    settings = ClosedLoopSettings(shape_joints(robot, shape))
-    return run_joystick(Plant.create(robot), (), duration_s, settings, initial_configuration(robot, shape))
+    return _fly(Plant.create(robot), (), duration_s, shape)
 
 
-def command_window(run: JoystickRun, which: int = 0) -> np.ndarray:
+def command_window(run: Trace, which: int = 0) -> np.ndarray:
     """Boolean mask of the first (0) or the reversed (1) command window."""
     t0 = LEAD_S if which == 0 else LEAD_S + COMMAND_S + REST_S
     return (run.t >= t0) & (run.t < t0 + COMMAND_S)
 
 
-def body_rotation_vectors(run: JoystickRun) -> np.ndarray:
+def body_rotation_vectors(run: Trace) -> np.ndarray:
     """(n, 3) rad: attitude relative to the start, as the rotation vector log(R0^T R(t))
     in the initial BODY axes [roll, pitch, yaw] (valid at pitch 90 deg, unlike Euler)."""
     R0 = pin.Quaternion(run.q[0, 6], *run.q[0, 3:6]).toRotationMatrix()
@@ -106,13 +113,13 @@ def body_rotation_vectors(run: JoystickRun) -> np.ndarray:
     return out
 
 
-def displacement_body0(run: JoystickRun) -> np.ndarray:
+def displacement_body0(run: Trace) -> np.ndarray:
     """(n, 3) m: head position relative to the start, in the initial BODY axes."""
     R0 = pin.Quaternion(run.q[0, 6], *run.q[0, 3:6]).toRotationMatrix()
     return (run.p_n - run.p_n[0]) @ R0
 
 
-def mean_speed_along(run: JoystickRun, axis: int) -> float:
+def mean_speed_along(run: Trace, axis: int) -> float:
     """m/s: mean body velocity along ``axis`` over the first command window."""
     return float(run.nu[command_window(run), axis].mean())
 
@@ -141,9 +148,9 @@ class ProfileRuns:
 
     profile: str
     robot: RobotModel
-    runs: dict[str, JoystickRun]
-    thesis_runs: dict[str, JoystickRun]
-    rest_runs: dict[str, JoystickRun]  # keyed by shape, thesis controller
+    runs: dict[str, Trace]
+    thesis_runs: dict[str, Trace]
+    rest_runs: dict[str, Trace]  # keyed by shape, thesis controller
 
 
 def run_profile(
