@@ -33,6 +33,7 @@ class GuidedRun:
     thrust_cmd: np.ndarray | None = None  # (n, r) N, allocated
     alloc_error: np.ndarray | None = None  # (n, 6) B u - tau
     stop_reason: str | None = None  # set when a guard stopped the loop (cancelled, diverged)
+    monitors: dict = field(default_factory=dict)  # name -> sim.engine.MonitorSeries
 
     @property
     def p_n(self) -> np.ndarray:
@@ -57,20 +58,22 @@ def run_waypoints(
     state0: State | None = None,
     guard: LoopGuard | None = None,
     shape_at=None,
+    monitors=(),
 ) -> GuidedRun:
     """Follow ``path`` from configuration ``q0`` at rest (or from ``state0``, whose time is the
     segment's zero) for at most ``duration_s`` seconds. A ``guard`` can stop the loop early;
     ``shape_at`` (t -> (n_joints,) rad, best a ``sim.engine.ShapeSchedule``) overrides the
-    held shape over time."""
+    held shape over time; ``monitors`` are sampled as ``sim.engine.simulate`` does."""
     state = plant.initial_state(q0) if state0 is None else state0
     qd = np.asarray(settings.q_joints_d, float)
     tr = simulate(
         plant, PathController(plant, path, settings.los), duration_s, state0=state, guard=guard,
         disturbance=settings.current, seed=settings.seed, shape=qd if shape_at is None else shape_at,
+        monitors=monitors,
     )
     c = tr.columns
     return GuidedRun(
         t=tr.t, q=tr.q, zeta=tr.zeta, thrust=tr.thrust, cross_track=c["cross_track"], vertical_track=c["vertical_track"],
         along_track=c["along_track"], leg=c["leg"].astype(int), finished=tr.finished, nu_cmd=tr.nu_cmd,
-        thrust_cmd=tr.thrust_cmd, alloc_error=tr.alloc_error, stop_reason=tr.stop_reason,
+        thrust_cmd=tr.thrust_cmd, alloc_error=tr.alloc_error, stop_reason=tr.stop_reason, monitors=tr.monitors,
     )

@@ -46,8 +46,10 @@ JOYSTICK, PATH, STATION = 0, 1, 2
 
 
 def pack(*arrays) -> tuple:
-    """The law parameters as N_PARAMS flat, contiguous float arrays (unused ones empty)."""
-    flat = tuple(np.ascontiguousarray(a, dtype=float).ravel() for a in arrays)
+    """The law parameters as N_PARAMS flat, contiguous, writable float arrays (unused ones
+    empty): copies, so that a read-only input (a WaypointPath's arrays) does not give the
+    tuple another numba type (another compilation of the loop)."""
+    flat = tuple(np.array(a, dtype=float).ravel() for a in arrays)
     return flat + (np.zeros(0),) * (N_PARAMS - len(flat))
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from seasnake.guidance.los import LOSParams, WaypointPath
 from seasnake.physics.simulator import Plant
 from seasnake.sim.guided import GuidedRun, GuidedSettings, run_waypoints
+from seasnake.sim.monitors import ClearanceMonitor
 from seasnake.world.collision import TerrainCollider
 from seasnake.world.planning import TransitPath, plan_transit
 
@@ -66,9 +67,7 @@ def run_transit(
     wps = thin_path(plan.poses[:, :3], waypoint_spacing_m)
     path = WaypointPath(wps, segment="transit")
     q0 = robot.configuration(plan.poses[0, :3], plan.poses[0, 3:], robot.straight())
-    run = run_waypoints(plant, path, max_duration_s, GuidedSettings(robot.straight(), los, seed=seed), q0)
-    every = max(1, int(round(0.5 / plant.dt)))
-    clearances = [collider.clearance(q) for q in run.q[::every]]
-    return TransitRun(
-        plan, wps, run, min(c.distance_m for c in clearances), any(c.penetrating for c in clearances)
-    )
+    settings = GuidedSettings(robot.straight(), los, seed=seed)
+    run = run_waypoints(plant, path, max_duration_s, settings, q0, monitors=(ClearanceMonitor(collider, 0.5),))
+    clearance = run.monitors["clearance"].values
+    return TransitRun(plan, wps, run, float(clearance[:, 0].min()), bool(clearance[:, 1].any()))
