@@ -12,7 +12,6 @@ from seasnake.control.joint import JointGains, joint_pd
 from seasnake.control.pose import PoseGains, PosePIDState, pose_error_body, pose_pid, quat_to_R
 from seasnake.guidance.trajectory import BodyTrack, PolylineTrajectory
 from seasnake.guidance.wall_follow import WallFollowParams, WallFollowState, camera_reference, facing_attitude
-from seasnake.physics.current import CurrentParams, CurrentState, current_step, current_velocity_ned
 from seasnake.physics.simulator import State
 from seasnake.sim import inspection_law as law
 from seasnake.sim.inspection import along_wall_rotation
@@ -37,11 +36,10 @@ def test_quaternion_of_a_rotation_is_pinocchios_up_to_sign():
     Rs = [random_R() for _ in range(300)]
     Rs += [pin.AngleAxis(math.pi - 1e-3 * k, np.eye(3)[a]).toRotationMatrix() for a in range(3) for k in range(3)]
     for R in Rs:
-        law.quat_from_R_into(R, out)
+        law.R_to_quat_nb(R, out)
         ref = wxyz(R)
         assert min(np.abs(out - ref).max(), np.abs(out + ref).max()) < 1e-14
-        Rb = np.zeros((3, 3))
-        law.quat_to_R_into(*out, Rb)
+        Rb = law._quat_xyzw_to_R(out[1], out[2], out[3], out[0])
         np.testing.assert_allclose(Rb, quat_to_R(out), atol=0, rtol=0)
         np.testing.assert_allclose(Rb, R, atol=1e-14)
 
@@ -75,22 +73,14 @@ def test_link_in_head_equals_pinocchio_forward_kinematics(robot, plant):
             np.testing.assert_allclose(p, X.translation, atol=1e-13)
 
 
-def test_pose_error_and_pid_match_control_pose():
-    out, tau = np.zeros(6), np.zeros(6)
-    g = PoseGains(kp=RNG.uniform(0.1, 1, 6), ki=RNG.uniform(0.01, 0.1, 6), kd=RNG.uniform(0.5, 2, 6))
+def test_pose_error_matches_control_pose():
+    """(the PID itself is control.compiled.pose_pid_nb, tested with the engine)"""
+    out = np.zeros(6)
     for k in range(200):
         p, pd = RNG.normal(size=3), RNG.normal(size=3)
         qa, qd = wxyz(random_R()), wxyz(random_R())
         law.pose_error_into(p, qa, pd, qd, out)
-        e = pose_error_body(p, qa, pd, qd)
-        np.testing.assert_allclose(out, e, atol=1e-14)
-        # the PID with its error limit, from a running integral near its bound
-        integral = RNG.uniform(-2.0, 2.0, 6)
-        nu, nu_d, MA, ff = RNG.normal(size=6), RNG.normal(size=6), RNG.normal(size=(6, 6)), RNG.normal(size=6)
-        ref, st = pose_pid(g, PosePIDState(integral.copy()), e, nu, nu_d, 0.02, MA, ff, error_limit=(0.5, 0.3))
-        law.pose_pid_into(g.kp, g.ki, g.kd, integral, e, nu, nu_d, 0.02, MA, ff, 2.0, 0.5, 0.3, tau)
-        np.testing.assert_allclose(tau, ref, rtol=1e-13, atol=1e-12)
-        np.testing.assert_allclose(integral, st.integral, atol=1e-15)
+        np.testing.assert_allclose(out, pose_error_body(p, qa, pd, qd), atol=1e-14)
 
 
 def _times(duration):
@@ -135,16 +125,6 @@ def test_uturn_sampler_matches_both_references():
 # ----------------------------------------------------------------------- the whole step
 
 
-class _Draw:
-    """An rng whose next standard normal is given."""
-
-    def __init__(self, value):
-        self.value = value
-
-    def standard_normal(self):
-        return self.value
-
-
 def python_target(mode, wall, wf, p_ref, axis_ref, R_att, X_HF_d, offset):
     """The head target as sim.inspection formed it before it was compiled."""
     p_cam, axis = camera_reference(wall, wf, p_ref, axis_ref) if wall is not None else (p_ref, axis_ref)
@@ -179,13 +159,13 @@ def python_step(plant, robot, pst, q, zeta, Omega, target, v_ref, X_HF_d, qd, v_
 
 
 @pytest.mark.parametrize("mode", [law.MODE_ALONG_WALL, law.MODE_ATTITUDE, law.MODE_FACING])
-def test_chunk_steps_match_the_python_loop(robot, plant, mode):
-    """Five steps of run_chunk (wall plane sensed, a Gauss-Markov current, a slowed clock),
-    each from the Python loop's state, against the Python step: the wrench, rows, PID
-    integral and current to ~1e-12; the thrusts to 1e-3 N only, because the
-    direction-preserving allocation QP is ill-conditioned (a 1e-15 relative change of the
-    wrench moves saturated allocations by ~1e-5 N, measured); the integration of the compiled
-    thrusts to 1e-12."""
+def test_law_steps_match_the_python_loop(robot, plant, mode):
+    """Five steps of inspection_law (a sensed plane; in MODE_ATTITUDE a Python attitude through
+    the law's reference event; a slowed pattern clock) against the Python step: wrench, B(q),
+    reference twist, PID integral and pattern clock to ~1e-12. The state is advanced by the
+    plant with the Python allocation (the engine's part, tested there)."""
+    from seasnake.sim.inspection import InspectionController, InspectionSettings
+
     qd = np.asarray(robot.u_shape(), float)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, robot.configuration(q_joints=qd))
@@ -195,62 +175,57 @@ def test_chunk_steps_match_the_python_loop(robot, plant, mode):
     n_wall = np.array([0.1, -0.99, 0.05])
     n_wall /= np.linalg.norm(n_wall)
     wf = WallFollowState(n_wall, -10.0, 0.0)
-    cp = CurrentParams(mean_speed_m_s=0.1, std_m_s=0.03, time_constant_s=50.0, beta_rad=0.7)
     tr = PolylineTrajectory(np.array([[0.0, 7.0, 10.0], [20.0, 7.5, 11.0]]), 0.3)
-    R_att = random_R() if mode == law.MODE_ATTITUDE else np.eye(3)
-    L, dt, rate = 5, plant.dt, 0.8
-    ts = 1.0 + dt * rate * np.arange(L + 1)
-    P, V = np.zeros((L, 3)), np.zeros((L, 3))
-    law.polyline_sample(tr.points_n, tr._cum, tr.speed_m_s, ts[:L], P, V)
+    R_att = random_R()
     axis_ref = np.array([0.0, 1.0, 0.0])
-    valid = mode != law.MODE_ATTITUDE  # the attitude mode flies without a sensed plane
-    target0 = python_target(mode, wall if valid else None, wf, P[0], axis_ref, R_att, X_HF_d, cam)
+    settings = InspectionSettings(
+        qd, axis_ref=lambda t: axis_ref, wall=None if mode == law.MODE_ATTITUDE else wall,
+        attitude_ref=(lambda t: R_att) if mode == law.MODE_ATTITUDE else None, body_along_wall=mode != law.MODE_FACING,
+    )
+    ctrl = InspectionController(plant, tr, settings, X_HF_d, t_end_s=100.0)
+    ctrl.set_wall(wf)
+    dt, rate = plant.dt, 0.8
+    ctrl.x[:3] = 1.0, rate, rate
+    target0 = python_target(mode, settings.wall, wf, tr.at(1.0)[0], axis_ref, R_att, X_HF_d, cam)
     q0 = robot.configuration(target0[0] + [0.05, -0.1, 0.02], target0[1], qd + 0.02)
     st = State(0.0, q0, RNG.normal(size=robot.nv) * 0.05, RNG.uniform(-30, 30, plant.thrusters.n))
-    normals = RNG.normal(size=L)
-    pg, jg, tb = PoseGains.from_spec(robot.spec.control), JointGains.from_spec(robot.spec.control), plant.thrusters
-    phi = math.exp(-dt / cp.time_constant_s)
-    cur = np.array([1.0, cp.mean_speed_m_s, cp.std_m_s, phi, math.sqrt(1 - phi * phi), cp.min_speed_m_s, cp.max_speed_m_s,
-                    math.cos(cp.beta_rad), math.sin(cp.beta_rad), 0.0])
-    X = robot.X_JL[2]
-    nv, r = robot.nv, plant.thrusters.n
-    pst, cs = PosePIDState(np.full(6, 0.01)), CurrentState(cp.mean_speed_m_s)
-    for k in range(L):
-        rows = [np.zeros(1), np.zeros((1, robot.nq)), np.zeros((1, r)), np.zeros((1, nv)), np.zeros((1, 6)),
-                np.zeros((1, r)), np.zeros((1, 6)), np.zeros(1)]
-        q, zeta, Omega, integral, v_c = st.q.copy(), st.zeta.copy(), st.Omega.copy(), pst.integral.copy(), np.zeros(3)
-        done, status, t, speed = law.run_chunk(
-            1, False, 0, q, zeta, Omega, st.t, integral, v_c, cs.speed_m_s, P[k:k + 1], V[k:k + 1],
-            axis_ref[None, :], R_att[None], ts[k:k + 1], np.array([rate]), rate,
-            mode, False, valid, n_wall, -10.0, 2.0, np.array(X_HF_d.rotation), np.array(X_HF_d.translation), cam,
-            robot.link_joint_ids[2] - 1, np.array(X.rotation), np.array(X.translation), plant._args, plant._thr_args,
-            np.stack([pg.kp, pg.ki, pg.kd]), 2.0, 0.5, 0.3,
-            (tb.min_thrust_n, tb.max_thrust_n, ~tb.alive, np.square(robot.spec.control.allocation_weights)),
-            np.array([jg.kp, jg.kd, jg.tau_max]), qd, dt, plant.substeps, cur, normals[k:k + 1], *rows,
-        )
-        assert (done, status) == (1, law.OK) and t == st.t + dt
-        target = python_target(mode, wall if valid else None, wf, P[k], axis_ref, R_att, X_HF_d, cam)
-        v_c_py = current_velocity_ned(cp, cs.speed_m_s)
-        np.testing.assert_allclose(v_c, v_c_py, atol=1e-16)
-        cs = current_step(cp, cs, dt, _Draw(normals[k]))
-        assert speed == cs.speed_m_s
-        _, pst, res, _, nu_cmd = python_step(plant, robot, pst, st.q, st.zeta, st.Omega, target, V[k] * rate, X_HF_d, qd, v_c_py)
-        u = rows[5][0]
-        np.testing.assert_allclose(rows[1][0], st.q, atol=0)
-        np.testing.assert_allclose(rows[3][0], st.zeta, atol=0)
-        np.testing.assert_allclose(rows[2][0], plant.thrust(st), atol=1e-13)
-        np.testing.assert_allclose(rows[4][0], nu_cmd, atol=1e-14)
-        np.testing.assert_allclose(rows[6][0], res.error, atol=1e-3)
-        np.testing.assert_allclose(plant.control_terms(st.q, nu_cmd)[2] @ u - rows[6][0], res.tau, rtol=1e-10, atol=1e-9)
-        np.testing.assert_allclose(u, res.thrust, atol=1e-3)
-        np.testing.assert_allclose(integral, pst.integral, atol=1e-14)
-        assert rows[7][0] == ts[k]
-        tau_j = joint_pd(jg, st.q[7:], st.zeta[6:], qd)
-        nxt = plant.step(st, u, tau_j, v_c_py)
-        np.testing.assert_allclose(q, nxt.q, atol=1e-12)
-        np.testing.assert_allclose(zeta, nxt.zeta, atol=1e-12)
-        np.testing.assert_allclose(Omega, nxt.Omega, atol=1e-10)
-        st = nxt
+    pst = PosePIDState(ctrl.x[3:9].copy())
+    nu_cmd, tau_c, B6, row = np.zeros(6), np.zeros(6), np.zeros((6, plant.thrusters.n)), np.zeros(1)
+    events = 0
+    for k in range(5):
+        t_ref = ctrl.x[0]
+        while (code := law.inspection_law(ctrl.params, ctrl.x, st.q, st.zeta, np.zeros(3), st.t, dt, plant._args,
+                                          nu_cmd, tau_c, B6, row)) == 2:
+            ctrl.on_event(st, st.t)  # the attitude (Python) at this t_ref
+            events += 1
+        assert code == 0 and row[0] == t_ref and ctrl.x[0] == t_ref + dt * rate
+        p_ref, v_ref = tr.at(t_ref)
+        target = python_target(mode, settings.wall, wf, p_ref, axis_ref, R_att, X_HF_d, cam)
+        nxt, pst, res, _, nu_py = python_step(plant, robot, pst, st.q, st.zeta, st.Omega, target, v_ref * rate, X_HF_d, qd, np.zeros(3))
+        np.testing.assert_allclose(tau_c, res.tau, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(nu_cmd, nu_py, atol=1e-14)
+        np.testing.assert_allclose(B6, plant.control_terms(st.q, nu_py)[2], atol=1e-13)
+        np.testing.assert_allclose(ctrl.x[3:9], pst.integral, atol=1e-14)
+        st = State(st.t + dt, nxt.q, nxt.zeta, nxt.Omega)
+    assert events == (5 if mode == law.MODE_ATTITUDE else 0)
+
+
+def test_law_finishes_at_the_pattern_end_and_asks_python_for_non_finite_errors(robot, plant):
+    from seasnake.sim.inspection import InspectionController, InspectionSettings
+
+    tr = PolylineTrajectory(np.array([[0.0, 0.0, 10.0], [1.0, 0.0, 10.0]]), 0.5)
+    ctrl = InspectionController(plant, tr, InspectionSettings(np.zeros(robot.n_joints), axis_ref=lambda t: np.array([0.0, 1.0, 0.0])), pin.SE3.Identity(), t_end_s=2.0)
+    q = robot.configuration(q_joints=np.zeros(robot.n_joints))
+    out = (np.zeros(6), np.zeros(6), np.zeros((6, plant.thrusters.n)), np.zeros(1))
+    ctrl.x[0] = 2.0
+    ctrl.supply(2.0)
+    assert law.inspection_law(ctrl.params, ctrl.x, q, np.zeros(robot.nv), np.zeros(3), 0.0, 0.02, plant._args, *out) == 1
+    assert ctrl.x[0] == 2.0  # the clock stops with the pattern
+    q_bad = q.copy()
+    q_bad[0] = np.nan
+    assert law.inspection_law(ctrl.params, ctrl.x, q_bad, np.zeros(robot.nv), np.zeros(3), 0.0, 0.02, plant._args, *out) == 2
+    with pytest.raises(Exception, match="non-finite pose error"):
+        ctrl.on_event(State(0.0, q_bad, np.zeros(robot.nv), np.zeros(plant.thrusters.n)), 0.0)
 
 
 def test_block_of_normals_is_the_stream_of_single_draws():

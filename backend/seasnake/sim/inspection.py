@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 
 from seasnake.control.allocation import attainable_scale
-from seasnake.control.joint import JointGains
 from seasnake.control.pose import PoseGains, quat_to_R
 from seasnake.errors import NonFiniteError, SeasnakeError
 from seasnake.guidance.trajectory import PolylineTrajectory
@@ -29,6 +28,7 @@ from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import Plant, State
 from seasnake.sim import inspection_law as law
 from seasnake.sim.guard import LoopGuard
+from seasnake.sim.laws import INSPECTION, N_PARAMS, pack
 from seasnake.world.collision import TerrainCollider
 from seasnake.world.coverage import CameraModel, CoverageMap
 from seasnake.world.raycast import RayCaster
@@ -93,9 +93,6 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return np.array([qq.w, qq.x, qq.y, qq.z])
 
 
-_ZERO3 = np.zeros(3)
-
-
 def along_wall_rotation(axis_n: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of a link running along a wall: x the horizontal tangent (down x the
     wall-facing axis), z down. For a wall to the east (axis +e) x points north."""
@@ -114,47 +111,133 @@ def camera_pose(q: np.ndarray, cam_offset: np.ndarray) -> tuple[np.ndarray, np.n
     return R, q[:3] + R @ cam_offset
 
 
-class _ReferenceSampler:
-    """The pattern's references at a block of reference times, into buffers of ``size`` rows:
-    P, V (size, 3) position and velocity (``trajectory.at``), R (size, 3, 3) the control link's
-    rotation (``settings.attitude_ref``, identity without one). Compiled for the trajectory
-    types the missions fly (inspection_law), a Python loop for any other callable."""
+class InspectionController:
+    """The ``sim.engine`` controller of an inspection: ``inspection_law`` with the pattern's
+    arrays, the sensed wall plane, the held shape's control-link frame and the governor's
+    rate as parameters that ``run_inspection`` updates at sample steps (explicit state x:
+    pattern clock, rates, PID integral). Trajectories other than PolylineTrajectory (without
+    an attitude), BodyTrack and UTurnReference / UTurnFirstPass (with their own attitude) are
+    evaluated in Python through law events, as is ``axis_ref`` where it is used (no attitude
+    given and no sensed plane)."""
 
-    def __init__(self, trajectory, attitude_ref, size: int):
+    columns = (("t_ref", 1),)
+    law_id = INSPECTION
+
+    def __init__(self, plant: Plant, trajectory, settings: InspectionSettings, X_HF_d: pin.SE3, t_end_s: float):
         from seasnake.guidance.trajectory import BodyTrack
         from seasnake.sim.pipeline import UTurnFirstPass, UTurnReference
 
-        self.P, self.V = np.zeros((size, 3)), np.zeros((size, 3))
-        self.R = np.zeros((size, 3, 3))
-        self.R[:] = np.eye(3)
-        self._fill = None
+        robot = plant.robot
+        self.trajectory, self.settings = trajectory, settings
+        att = settings.attitude_ref
+        owns = lambda obj: att is not None and att == getattr(obj, "attitude", None)  # noqa: E731
+        geo, pts, cum, off = np.zeros(4), np.zeros((2, 3)), np.zeros(2), np.zeros(3)
         tr = trajectory
-        owns = lambda obj: attitude_ref is not None and attitude_ref == getattr(obj, "attitude", None)  # noqa: E731
-        if isinstance(tr, PolylineTrajectory) and attitude_ref is None:
-            self._fill = lambda ts, n: law.polyline_sample(tr.points_n, tr._cum, tr.speed_m_s, ts, self.P[:n], self.V[:n])
+        if isinstance(tr, PolylineTrajectory) and att is None:
+            kind, geo[0], pts, cum = law.KIND_POLYLINE, tr.speed_m_s, tr.points_n, tr._cum
         elif isinstance(tr, BodyTrack) and owns(tr):
-            c, off = tr.camera, np.asarray(tr.offset_F, float)
-            self._fill = lambda ts, n: law.body_track_sample(
-                c.points_n, c._cum, c.speed_m_s, off, float(tr.window_s), ts, self.P[:n], self.V[:n], self.R[:n]
-            )
+            c = tr.camera
+            kind, geo[0], geo[2], pts, cum, off = law.KIND_BODY_TRACK, c.speed_m_s, tr.window_s, c.points_n, c._cum, tr.offset_F
         elif isinstance(tr, (UTurnReference, UTurnFirstPass)) and owns(tr):
             u = tr if isinstance(tr, UTurnReference) else tr.ref
             cap = math.inf if isinstance(tr, UTurnReference) else u.pass_s
-            self._fill = lambda ts, n: law.uturn_sample(
-                u._P, u._cum, float(u.speed_m_s), float(u.turn_s), float(u.tangent_window_m), cap, ts,
-                self.P[:n], self.V[:n], self.R[:n],
-            )
-        self._traj, self._att = trajectory, attitude_ref
+            kind, pts, cum = law.KIND_UTURN, u._P, u._cum
+            geo[:] = u.speed_m_s, u.turn_s, u.tangent_window_m, cap
+        else:
+            kind = law.KIND_PYTHON
+        if att is not None:
+            mode = law.MODE_ATTITUDE
+        else:
+            mode = law.MODE_ALONG_WALL if settings.body_along_wall else law.MODE_FACING
+        link = settings.control_link
+        ctrl_body = -1 if link == 1 else int(robot.link_joint_ids[link - 1]) - 1
+        X_JL = pin.SE3.Identity() if link == 1 else robot.X_JL[link - 1]
+        g = PoseGains.from_spec(robot.spec.control)
+        lim = [2.0, *(settings.error_limit if settings.error_limit is not None else (0.0, 0.0))]
+        cam = np.asarray(robot.spec.geometry.camera_position_m, float)
+        self.params = pack(
+            [kind, mode, int(settings.track_control_link), 0, ctrl_body, 0, 0], geo, pts, cum, off, np.full(19, np.nan),
+            [0.0, 0.0 if settings.wall is None else settings.wall.standoff_m, t_end_s, 0.0, 0.0, 0.0],
+            np.concatenate([np.zeros(12), cam, np.ravel(X_JL.rotation), X_JL.translation]),
+            np.concatenate([g.kp, g.ki, g.kd]), lim,
+        )
+        assert len(self.params) == N_PARAMS
+        self.flags, self.ext, self.wall, frames = (self.params[k] for k in (law.P_FLAGS, law.P_EXT, law.P_WALL, law.P_FRAMES))
+        self.n_wall = self.wall[3:6]
+        self.R_HF_d, self.p_HF_d, self.cam = frames[0:9].reshape(3, 3), frames[9:12], frames[12:15]
+        self.x = np.array([0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        self.set_shape_frame(X_HF_d)
+        self.set_wall(WallFollowState.initial())
 
-    def sample(self, ts: np.ndarray) -> None:
-        n = len(ts)
-        if self._fill is not None:
-            self._fill(ts, n)
-            return
-        for k, t in enumerate(ts):
-            self.P[k], self.V[k] = self._traj.at(float(t))
-            if self._att is not None:
-                self.R[k] = self._att(float(t))
+    def set_wall(self, wf: WallFollowState) -> None:
+        """The sensed plane the camera reference follows (or none)."""
+        valid = self.settings.wall is not None and wf.valid
+        self.flags[law.F_WALL_VALID] = float(valid)
+        self.flags[law.F_NEED_AXIS] = float(self.flags[law.F_MODE] != law.MODE_ATTITUDE and not valid)
+        if valid:
+            self.n_wall[:] = wf.normal_n
+            self.wall[0] = wf.plane_offset_m
+
+    def set_shape_frame(self, X_HF_d: pin.SE3) -> None:
+        """The control link's frame in the head for the held shape."""
+        self.R_HF_d[:] = X_HF_d.rotation
+        self.p_HF_d[:] = X_HF_d.translation
+
+    @property
+    def axis_ref(self) -> np.ndarray:
+        return self.ext[7:10]
+
+    def reference(self, t_ref: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p, v (3,), R (3,3)) of the pattern at t_ref, as the law reads it."""
+        self.supply(t_ref)
+        P, V, R = np.zeros(3), np.zeros(3), np.eye(3)
+        law._reference(self.params, t_ref, P, V, R)
+        return P, V, R
+
+    def supply(self, t_ref: float) -> None:
+        """The references the law cannot compute, at t_ref, into P_EXT."""
+        ext = self.ext
+        if self.flags[law.F_KIND] == law.KIND_PYTHON:
+            p, v = self.trajectory.at(t_ref)
+            ext[1:4], ext[4:7] = p, v
+            ext[10:19] = np.ravel(np.eye(3) if self.settings.attitude_ref is None else self.settings.attitude_ref(t_ref))
+        if self.flags[law.F_NEED_AXIS]:
+            ext[7:10] = self.settings.axis_ref(t_ref)
+        ext[0] = t_ref
+
+    def on_event(self, state: State, t: float) -> None:
+        event = int(self.flags[law.F_EVENT])
+        self.flags[law.F_EVENT] = law.EVENT_NONE
+        if event == law.EVENT_REFERENCE:
+            self.supply(float(self.x[0]))
+        elif event == law.EVENT_VERTICAL_AXIS:
+            facing_attitude(np.array([0.0, 0.0, 1.0]))  # raises the GuidanceError of a vertical camera axis
+        elif event in (law.EVENT_NONFINITE_POSE_ERROR, law.EVENT_NONFINITE_WRENCH):
+            what = "pose error" if event == law.EVENT_NONFINITE_POSE_ERROR else "commanded wrench tau_c"
+            raise NonFiniteError(what, f"at t = {state.t:.3f} s")
+
+    def terms(self, state: State, chain: tuple):
+        """(B6, e_F, nu_F_d, Ad_HF) of the step about to run (for the governor)."""
+        if self.flags[law.F_KIND] == law.KIND_PYTHON or self.flags[law.F_NEED_AXIS]:
+            self.supply(float(self.x[0]))
+        e_F, nu_F, nu_F_d, Ad_HF = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros((6, 6))
+        _, _, B6, event = law.inspection_terms(self.params, self.x, state.q, state.zeta, chain, e_F, nu_F, nu_F_d, Ad_HF)
+        if event != law.EVENT_NONE:
+            self.flags[law.F_EVENT] = event
+            self.on_event(state, state.t)
+        return B6, e_F, nu_F_d, Ad_HF
+
+
+@dataclass(frozen=True)
+class _Tick:
+    """A monitor that only marks its sample steps: run_inspection's work runs in on_event, in
+    the loop's order (range fan, re-aim, governor, then the monitors)."""
+
+    name: str
+    period_s: float
+
+    def sample(self, t_s: float, state: State) -> float:
+        return 0.0
 
 
 @dataclass(frozen=True)
@@ -199,14 +282,14 @@ def run_inspection(
     ``progress(t_ref)`` is called at each monitor sample with the pattern clock; a ``guard``
     can stop the loop early (the result then ends at the stop, ``stop_reason`` set).
 
-    The control steps run compiled (``inspection_law.run_chunk``) between events, which stay
-    in Python: range-fan samples (wall following, camera re-aim), monitor samples (coverage,
-    clearance, true stand-off, the reference governor), guard polls."""
+    The control steps run in ``sim.engine`` (``InspectionController``); Python works at the
+    sample steps, in this order: range fan and wall-following update, camera re-aim (when the
+    plane moved, AIM_GATE), the reference governor, coverage / clearance / true stand-off."""
+    from seasnake.sim.engine import ShapeSchedule, simulate
+
     robot = plant.robot
     spec = robot.spec
     dt = plant.dt
-    pg = PoseGains.from_spec(spec.control)
-    jg = JointGains.from_spec(spec.control)
     weights = np.asarray(spec.control.allocation_weights, float)
     u_max, u_min, alive = plant.thrusters.max_thrust_n, plant.thrusters.min_thrust_n, plant.thrusters.alive
     qd = np.asarray(settings.q_joints_d, float)
@@ -214,62 +297,29 @@ def run_inspection(
     rng = np.random.default_rng(settings.seed)
     sensor_every = max(1, int(round(settings.sensor_period_s / dt)))
     monitor_every = max(1, int(round(settings.monitor_period_s / dt)))
-    chain, thr = plant._args, plant._thr_args
-    pid = np.stack([pg.kp, pg.ki, pg.kd]).astype(float)
-    alloc = (np.asarray(u_min, float), np.asarray(u_max, float), ~np.asarray(alive, bool), np.square(weights))
-    joint = np.array([jg.kp, jg.kd, jg.tau_max], float)
-    lim_p, lim_r = (math.inf, math.inf) if settings.error_limit is None else map(float, settings.error_limit)
-    cur = np.zeros(10)
-    if settings.current is not None:
-        c = settings.current
-        phi = math.exp(-dt / c.time_constant_s)
-        a, b = c.alpha_rad, c.beta_rad
-        cur[:] = [1.0, c.mean_speed_m_s, c.std_m_s, phi, math.sqrt(1.0 - phi * phi), c.min_speed_m_s, c.max_speed_m_s,
-                  math.cos(a) * math.cos(b), math.sin(b), math.sin(a) * math.cos(b)]
-    cur_speed = float(cur[1])
-    v_c = np.zeros(3)
-    no_normals = np.zeros(0)
+    chain = plant._args
 
     data = robot.model.createData()
     control_frame = None if settings.control_link == 1 else robot.link_frame_ids[settings.control_link - 1]
-    ctrl_body = -1 if control_frame is None else int(robot.link_joint_ids[settings.control_link - 1]) - 1
-    X_JL = pin.SE3.Identity() if control_frame is None else robot.X_JL[settings.control_link - 1]
-    R_JL, p_JL = np.array(X_JL.rotation), np.array(X_JL.translation)
 
     def _link_in_head(q):
         pin.framesForwardKinematics(robot.model, data, q)
         return data.oMi[1].actInv(data.oMf[control_frame])
 
     X_HF_d = pin.SE3.Identity() if control_frame is None else _link_in_head(robot.configuration(q_joints=qd))
-    if settings.attitude_ref is not None:
-        mode = law.MODE_ATTITUDE
-    else:
-        mode = law.MODE_ALONG_WALL if settings.body_along_wall else law.MODE_FACING
-    chunk_max = monitor_every
-    ref = _ReferenceSampler(trajectory, settings.attitude_ref, chunk_max)
-    A = np.zeros((chunk_max, 3))
+    t_end = trajectory.duration_s + extra_s
+    ctrl = InspectionController(plant, trajectory, settings, X_HF_d, t_end)
 
-    def sample(ts: np.ndarray, wf: WallFollowState) -> None:
-        ref.sample(ts)
-        # the reference axis only where it is used: no attitude given, no sensed plane
-        if mode != law.MODE_ATTITUDE and (settings.wall is None or not wf.valid):
-            for k, t in enumerate(ts):
-                A[k] = settings.axis_ref(float(t))
-
-    def wall_args(wf: WallFollowState) -> tuple:
-        X = X_HF_d
-        if settings.wall is None or not wf.valid:
-            return False, _ZERO3, 0.0, 0.0, np.array(X.rotation), np.array(X.translation)
-        n = np.asarray(wf.normal_n, float)
-        return True, n, float(wf.plane_offset_m), float(settings.wall.standoff_m), np.array(X.rotation), np.array(X.translation)
-
-    def head_target(t: float, wf: WallFollowState):
-        sample(np.array([t]), wf)
-        valid, n, off, d, R_HF_d, p_HF_d = wall_args(wf)
+    def head_target(wf: WallFollowState):
+        """Desired head pose at t_ref = 0 for the plane wf."""
+        ctrl.set_wall(wf)
+        P, _, R = ctrl.reference(0.0)
         p, quat = np.zeros(3), np.zeros(4)
-        if not law.head_target_into(ref.P[0], A[0], ref.R[0], mode, settings.track_control_link, valid, n, off, d,
-                                    R_HF_d, p_HF_d, cam_offset, p, quat):
-            facing_attitude(A[0])  # raises the GuidanceError naming the vertical axis
+        w = ctrl.wall
+        if not law.head_target_into(P, ctrl.axis_ref, R, int(ctrl.flags[law.F_MODE]), settings.track_control_link,
+                                    bool(ctrl.flags[law.F_WALL_VALID]), ctrl.n_wall, w[0], w[1], ctrl.R_HF_d, ctrl.p_HF_d,
+                                    cam_offset, p, quat):
+            facing_attitude(ctrl.axis_ref)  # raises the GuidanceError naming the vertical axis
         return p, quat
 
     def aim(t: float, wf: WallFollowState, q_j: np.ndarray, X_HF: pin.SE3):
@@ -298,127 +348,69 @@ def run_inspection(
     # start on the reference, in shape, at rest
     wf = WallFollowState.initial()
     reading = None
-    p0, quat0 = head_target(0.0, wf)
+    p0, quat0 = head_target(wf)
     state = plant.initial_state(robot.configuration(p0, quat0, qd))
     if settings.wall is not None:
         wf, reading, _ = sense(state.q, wf)
-        p0, quat0 = head_target(0.0, wf)
+        p0, quat0 = head_target(wf)
         state = plant.initial_state(robot.configuration(p0, quat0, qd))
-    q, zeta, Omega, t = state.q.copy(), state.zeta.copy(), state.Omega.copy(), state.t
-    integral = np.zeros(6)
+    ctrl.set_wall(wf)
+    shape = ShapeSchedule.fixed(qd)  # read in place by the engine: the re-aim moves it
 
-    # the governor can slow the pattern down to 5% of its speed (20x the nominal duration):
-    # arrays start at twice the nominal length and double when full; trimmed at the end
-    n_max = int(math.ceil((trajectory.duration_s + extra_s) / dt / 0.05)) + 1
-    n = min(n_max, 2 * int(math.ceil((trajectory.duration_s + extra_s) / dt)) + 1)
-    m = (n - 1) // monitor_every + 1
-    T, Q, TH = np.zeros(n), np.zeros((n, robot.nq)), np.zeros((n, plant.thrusters.n))
-    Z, NU, THC, AE, TR = np.zeros((n, robot.nv)), np.zeros((n, 6)), np.zeros((n, plant.thrusters.n)), np.zeros((n, 6)), np.zeros(n)
-    guard_every = guard.steps(dt) if guard is not None else 0
-    stop_reason = None
-    mon = {k: np.full(m, np.nan) for k in ("t", "true", "sensed", "clear", "link", "cov")}
+    mon = {k: [] for k in ("t", "true", "sensed", "clear", "link", "cov")}
+    ev = {"wf": wf, "reading": reading, "qd": qd, "X_HF_d": X_HF_d, "last_aim": None, "collided": False}
 
-    def grow(a: np.ndarray, size: int) -> np.ndarray:
-        out = np.full((size,) + a.shape[1:], np.nan if a.dtype.kind == "f" else 0, dtype=a.dtype)
-        out[: len(a)] = a
-        return out
-
-    collided = False
-    # reference governor: the pattern's clock t_ref runs slower where the shape cannot hold
-    # the pattern speed (attainable share of the feed-forward wrench, re-evaluated each monitor)
-    t_ref, rate = 0.0, 1.0
-    t_end = trajectory.duration_s + extra_s
-    last_aim = None
-    e_F, nu_F, nu_F_d, Ad_HF = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros((6, 6))
-    ts = np.zeros(chunk_max + 1)
-    rate_v = np.zeros(chunk_max)
-    i = 0  # the step about to run; rows 0 .. i-1 are recorded
-    while i < n_max:
-        if i >= len(T):
-            size = min(n_max, 2 * len(T))
-            T, Q, TH = grow(T, size), grow(Q, size), grow(TH, size)
-            Z, NU, THC, AE, TR = grow(Z, size), grow(NU, size), grow(THC, size), grow(AE, size), grow(TR, size)
-            mon = {k: grow(v, (size - 1) // monitor_every + 1) for k, v in mon.items()}
-        if guard is not None and i % guard_every == 0:
-            stop_reason = guard.check(State(t, q, zeta, Omega))
-            if stop_reason is not None:
-                break
+    def at_sample(t: float, st: State) -> None:
+        i = int(round(t / dt))
         if settings.wall is not None and i % sensor_every == 0 and i > 0:
-            wf, reading, p_sensor = sense(q, wf)
-            if settings.aim_solver is not None and wf.valid and AIM_GATE.due(last_aim, wf, p_sensor, t):
-                qd, X_HF_d = aim(t_ref, wf, qd, X_HF_d)
-                last_aim = (np.asarray(wf.normal_n, float).copy(), float(wf.plane_offset_m), t)
-        valid, n_wall, off, standoff, R_HF_d, p_HF_d = wall_args(wf)
-        # the steps up to the next event
-        stops = [n_max, len(T), (i // monitor_every + 1) * monitor_every]
-        if settings.wall is not None:
-            stops.append((i // sensor_every + 1) * sensor_every)
-        if guard is not None:
-            stops.append((i // guard_every + 1) * guard_every)
-        L = min(stops) - i
-        rate_first = rate
-        if i % monitor_every == 0:
-            sample(np.array([t_ref]), wf)
-            if np.any(ref.V[0]):
-                _, _, B6, _ = law.control_point(
-                    q, zeta, ref.P[0], ref.V[0], A[0], ref.R[0], rate, mode, settings.track_control_link, valid, n_wall,
-                    off, standoff, R_HF_d, p_HF_d, cam_offset, ctrl_body, R_JL, p_JL, chain, e_F, nu_F, nu_F_d, Ad_HF,
-                )
-                ff_nom = law.governor_terms(q, B6, nu_F_d, Ad_HF, rate, chain)
-                rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
-                # and wait for the robot when it falls behind (e.g. against a current the model
-                # feed-forward does not know): full speed below 0.3 m of error, 5% at 1 m
-                lag = float(np.linalg.norm(e_F[:3]))
-                rate = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
-            k = i // monitor_every
-            Rc, pc = camera_pose(q, cam_offset)
-            coverage.update((Rc, pc))
-            c = collider.clearance(q)
-            collided |= bool(c.penetrating)
-            mon["t"][k], mon["true"][k] = t, collider.point_distance(pc)
-            mon["sensed"][k] = reading.plane_distance_m if (reading is not None and reading.plane_valid) else np.nan
-            mon["clear"][k], mon["link"][k], mon["cov"][k] = c.distance_m, c.link, coverage.coverage_fraction()
-            if progress is not None:
-                progress(t_ref)
-        # the pattern clock over the chunk: the chunk ends where it reaches the pattern's end
-        ts[0] = t_ref
-        final = False
-        for k in range(L):
-            if ts[k] >= t_end:
-                L, final = k + 1, True
-                break
-            ts[k + 1] = ts[k] + dt * rate
-        sample(ts[:L], wf)
-        rate_v[:L] = rate
-        rate_v[0] = rate_first
-        normals = rng.standard_normal(L) if settings.current is not None else no_normals
-        done, status, t, cur_speed = law.run_chunk(
-            L, final, i, q, zeta, Omega, t, integral, v_c, cur_speed,
-            ref.P, ref.V, A, ref.R, ts, rate_v, rate,
-            mode, settings.track_control_link, valid, n_wall, off, standoff, R_HF_d, p_HF_d, cam_offset,
-            ctrl_body, R_JL, p_JL, chain, thr,
-            pid, 2.0, lim_p, lim_r, alloc, joint, qd, dt, plant.substeps,
-            cur, normals, T, Q, TH, Z, NU, THC, AE, TR,
-        )
-        i += done
-        if status in (law.NONFINITE_POSE_ERROR, law.NONFINITE_WRENCH):
-            raise NonFiniteError("pose error" if status == law.NONFINITE_POSE_ERROR else "commanded wrench tau_c", f"at t = {t:.3f} s")
-        if status == law.VERTICAL_AXIS:
-            facing_attitude(np.array([0.0, 0.0, 1.0]))  # raises the GuidanceError of a vertical camera axis
-        if status == law.DIVERGED:
-            stop_reason = f"diverged: {NonFiniteError('state', f'integration diverged at t = {t + dt:.3f} s')}"
-            break
-        if final:
-            break
-        t_ref = ts[done]
-    n = i
-    T, Q, TH = T[:n], Q[:n], TH[:n]
-    Z, NU, THC, AE, TR = Z[:n], NU[:n], THC[:n], AE[:n], TR[:n]
-    m = (n - 1) // monitor_every + 1
-    mon = {k: v[:m] for k, v in mon.items()}
+            ev["wf"], ev["reading"], p_sensor = sense(st.q, ev["wf"])
+            wf = ev["wf"]
+            if settings.aim_solver is not None and wf.valid and AIM_GATE.due(ev["last_aim"], wf, p_sensor, t):
+                ev["qd"], ev["X_HF_d"] = aim(float(ctrl.x[0]), wf, ev["qd"], ev["X_HF_d"])
+                ev["last_aim"] = (np.asarray(wf.normal_n, float).copy(), float(wf.plane_offset_m), t)
+                shape.shapes[0] = ev["qd"]
+                ctrl.set_shape_frame(ev["X_HF_d"])
+            ctrl.set_wall(wf)
+        if i % monitor_every != 0:
+            return
+        # reference governor: the pattern's clock runs slower where the shape cannot hold the
+        # pattern speed (attainable share of the feed-forward wrench)
+        B6, e_F, nu_F_d, Ad_HF = ctrl.terms(st, chain)
+        if np.any(nu_F_d):
+            rate = float(ctrl.x[1])
+            ff_nom = law.governor_terms(st.q, B6, nu_F_d, Ad_HF, rate, chain)
+            rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
+            # and wait for the robot when it falls behind (e.g. against a current the model
+            # feed-forward does not know): full speed below 0.3 m of error, 5% at 1 m
+            lag = float(np.linalg.norm(e_F[:3]))
+            ctrl.x[1] = max(0.05, rate * min(1.0, max(0.0, 1.0 - (lag - 0.3) / 0.7)))
+        Rc, pc = camera_pose(st.q, cam_offset)
+        coverage.update((Rc, pc))
+        c = collider.clearance(st.q)
+        ev["collided"] |= bool(c.penetrating)
+        r = ev["reading"]
+        mon["t"].append(t)
+        mon["true"].append(collider.point_distance(pc))
+        mon["sensed"].append(r.plane_distance_m if (r is not None and r.plane_valid) else np.nan)
+        mon["clear"].append(c.distance_m)
+        mon["link"].append(c.link)
+        mon["cov"].append(coverage.coverage_fraction())
+        if progress is not None:
+            progress(float(ctrl.x[0]))
+
+    # the governor can slow the pattern down to 5% of its speed (20x the nominal duration)
+    n_max = int(math.ceil(t_end / dt / 0.05)) + 1
+    ticks = ([_Tick("range_fan", settings.sensor_period_s)] if settings.wall is not None else []) + [_Tick("monitor", settings.monitor_period_s)]
+    trace = simulate(
+        plant, ctrl, (n_max - 1) * dt, state0=state, guard=guard, disturbance=settings.current, seed=rng,
+        shape=shape, monitors=ticks, on_event=at_sample,
+    )
+    m = len(trace.t) and (len(trace.t) - 1) // monitor_every + 1
+    arr = {k: np.asarray(v[:m], float) for k, v in mon.items()}
     return InspectionRun(
-        t=T, q=Q, thrust=TH, t_monitor=mon["t"], standoff_true_m=mon["true"], standoff_sensed_m=mon["sensed"],
-        clearance_m=mon["clear"], closest_link=mon["link"].astype(int), coverage=mon["cov"],
-        face_seen=coverage.seen_fraction(), collided=collided,
-        zeta=Z, nu_cmd=NU, thrust_cmd=THC, alloc_error=AE, t_ref=TR, stop_reason=stop_reason,
+        t=trace.t, q=trace.q, thrust=trace.thrust, t_monitor=arr["t"], standoff_true_m=arr["true"],
+        standoff_sensed_m=arr["sensed"], clearance_m=arr["clear"], closest_link=arr["link"].astype(int),
+        coverage=arr["cov"], face_seen=coverage.seen_fraction(), collided=ev["collided"],
+        zeta=trace.zeta, nu_cmd=trace.nu_cmd, thrust_cmd=trace.thrust_cmd, alloc_error=trace.alloc_error,
+        t_ref=trace.columns["t_ref"], stop_reason=trace.stop_reason,
     )

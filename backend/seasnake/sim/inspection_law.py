@@ -1,19 +1,16 @@
-"""The inspection control law compiled: the per-step part of ``sim.inspection`` in numba.
+"""The inspection controller's law for ``sim.engine``, compiled: per control step
 
-One control step (``control_point`` + the body of ``run_chunk``):
+    pattern reference at the pattern clock t_ref (p_ref, v_ref, attitude: the samplers below
+    for PolylineTrajectory, BodyTrack, UTurnReference; Python for any other) -> camera /
+    control-link target (wall_follow.camera_reference, along_wall_rotation, facing_attitude)
+    -> X_HF from the joints -> pose error of the control link (control.pose.pose_error_body)
+    -> MIMO pose PID (thesis eq. 3.13) -> the BODY wrench tau_c and B(q) for the engine's
+    bounded allocation, joint PD (eq. 3.14) and RKMK4 plant step.
 
-    reference (p_ref, v_ref, attitude) -> camera / control-link target (wall_follow.camera_reference,
-    along_wall_rotation, facing_attitude) -> X_HF from the joints -> pose error of the control
-    link (control.pose.pose_error_body) -> MIMO pose PID (thesis eq. 3.13, control.pose.pose_pid)
-    -> bounded allocation (control.allocation._allocate_wls) -> joint PD (eq. 3.14) -> RKMK4
-    plant step (physics.kernel.rk4_step)
-
-``run_chunk`` runs that for a block of steps whose references were sampled beforehand
-(``reference.py``-style samplers below) and returns to Python at the next event (range-fan
-sample, monitor sample, guard poll, end of the pattern, non-finite state). Everything with a
-frame is named p_XY / R_XY (Y in X); quaternions are (w, x, y, z) as in ``control.pose``;
-Pinocchio configurations store (x, y, z, w). Each function matches its Python original to
-~1e-12 (tests/sim/test_inspection_law.py).
+The pattern clock runs at the governor's rate (sim.inspection sets it at monitor samples).
+Everything with a frame is named p_XY / R_XY (Y in X); quaternions are (w, x, y, z) as in
+``control.pose``; Pinocchio configurations store (x, y, z, w). Each function matches its
+Python original to ~1e-12 (tests/sim/test_inspection_law.py).
 """
 
 from __future__ import annotations
@@ -23,60 +20,25 @@ import math
 import numpy as np
 from numba import njit
 
-from seasnake.control.allocation import _allocate_wls
-from seasnake.physics.kernel import _mat3_mul_into, _rot_axis, _thrust, control_terms, rk4_step
+from seasnake.control.compiled import R_to_quat_nb, pose_pid_nb
+from seasnake.physics.kernel import _mat3_mul_into, _quat_xyzw_to_R, _rot_axis, control_terms
 
 # head-attitude modes of the target (InspectionSettings): the control link's rotation given
 # (attitude_ref), the control link along the wall, the head facing the camera axis
 MODE_ATTITUDE, MODE_ALONG_WALL, MODE_FACING = 0, 1, 2
 
-# run_chunk status codes
-OK, NONFINITE_POSE_ERROR, NONFINITE_WRENCH, DIVERGED, VERTICAL_AXIS = 0, 1, 2, 3, 4
+# where the references come from: compiled for the trajectory types the missions fly, else
+# Python (the law asks for them through an engine event)
+KIND_POLYLINE, KIND_BODY_TRACK, KIND_UTURN, KIND_PYTHON = 0, 1, 2, 3
+
+# why the law asked for Python (flags[F_EVENT])
+EVENT_NONE, EVENT_REFERENCE, EVENT_NONFINITE_POSE_ERROR, EVENT_NONFINITE_WRENCH, EVENT_VERTICAL_AXIS = 0, 1, 2, 3, 4
+
+# flags (int64) of the law's parameters
+F_KIND, F_MODE, F_TRACK_LINK, F_WALL_VALID, F_CTRL_BODY, F_NEED_AXIS, F_EVENT = range(7)
 
 
 # ------------------------------------------------------------------------------ rotations
-
-
-@njit(cache=True)
-def quat_to_R_into(qw, qx, qy, qz, R):
-    """R (3,3) = control.pose.quat_to_R of a unit quaternion (w, x, y, z)."""
-    R[0, 0] = 1 - 2 * (qy * qy + qz * qz)
-    R[0, 1] = 2 * (qx * qy - qz * qw)
-    R[0, 2] = 2 * (qx * qz + qy * qw)
-    R[1, 0] = 2 * (qx * qy + qz * qw)
-    R[1, 1] = 1 - 2 * (qx * qx + qz * qz)
-    R[1, 2] = 2 * (qy * qz - qx * qw)
-    R[2, 0] = 2 * (qx * qz - qy * qw)
-    R[2, 1] = 2 * (qy * qz + qx * qw)
-    R[2, 2] = 1 - 2 * (qx * qx + qy * qy)
-
-
-@njit(cache=True)
-def quat_from_R_into(R, out):
-    """out (4,) w, x, y, z of a rotation matrix: Eigen's algorithm (what pin.Quaternion(R)
-    runs; Shepperd's largest-pivot choice, so no cancellation near 180 deg)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        t = math.sqrt(tr + 1.0)
-        out[0] = 0.5 * t
-        t = 0.5 / t
-        out[1] = (R[2, 1] - R[1, 2]) * t
-        out[2] = (R[0, 2] - R[2, 0]) * t
-        out[3] = (R[1, 0] - R[0, 1]) * t
-        return
-    i = 0
-    if R[1, 1] > R[0, 0]:
-        i = 1
-    if R[2, 2] > R[i, i]:
-        i = 2
-    j = (i + 1) % 3
-    k = (j + 1) % 3
-    t = math.sqrt(R[i, i] - R[j, j] - R[k, k] + 1.0)
-    out[1 + i] = 0.5 * t
-    t = 0.5 / t
-    out[0] = (R[k, j] - R[j, k]) * t
-    out[1 + j] = (R[j, i] + R[i, j]) * t
-    out[1 + k] = (R[k, i] + R[i, k]) * t
 
 
 @njit(cache=True)
@@ -168,8 +130,7 @@ def pose_error_into(p_n, quat, p_d_n, quat_d, out):
     ex = aw * x + ax * w + ay * z - az * y
     ey = aw * y - ax * z + ay * w + az * x
     ez = aw * z + ax * y - ay * x + az * w
-    R = np.empty((3, 3))
-    quat_to_R_into(w, x, y, z, R)
+    R = _quat_xyzw_to_R(x, y, z, w)
     d0, d1, d2 = p_n[0] - p_d_n[0], p_n[1] - p_d_n[1], p_n[2] - p_d_n[2]
     for i in range(3):
         out[i] = R[0, i] * d0 + R[1, i] * d1 + R[2, i] * d2
@@ -207,23 +168,28 @@ def polyline_sample(points, cum, speed, ts, P, V):
 
 
 @njit(cache=True)
-def body_track_sample(points, cum, speed, offset_F, window_s, ts, P, V, R_att):
-    """guidance.trajectory.BodyTrack: P, V (n, 3) = at(ts[k]), R_att (n, 3, 3) = attitude(ts[k])."""
+def body_track_at_into(points, cum, speed, offset_F, window_s, t, p, v, R_att):
+    """guidance.trajectory.BodyTrack: p, v (3,) = at(t), R_att (3, 3) = attitude(t)."""
     a = np.empty(3)
     b = np.empty(3)
     w = np.empty(3)
+    polyline_at_into(points, cum, speed, t - window_s, a, w)
+    polyline_at_into(points, cum, speed, t + window_s, b, w)
+    x0, x1 = b[0] - a[0], b[1] - a[1]
+    if math.sqrt(x0 * x0 + x1 * x1) < 1e-9:  # path ends or a vertical leg: the first leg's heading
+        x0, x1 = points[-1, 0] - points[0, 0], points[-1, 1] - points[0, 1]
+    nx = math.sqrt(x0 * x0 + x1 * x1)
+    _level_frame_into(x0 / nx, x1 / nx, 0.0 / nx, R_att)
+    polyline_at_into(points, cum, speed, t, p, v)
+    for i in range(3):
+        p[i] -= _mv3(R_att, offset_F, i)
+
+
+@njit(cache=True)
+def body_track_sample(points, cum, speed, offset_F, window_s, ts, P, V, R_att):
+    """Rows k of P, V (n, 3), R_att (n, 3, 3) = BodyTrack.at / attitude at ts[k]."""
     for k in range(ts.shape[0]):
-        t = ts[k]
-        polyline_at_into(points, cum, speed, t - window_s, a, w)
-        polyline_at_into(points, cum, speed, t + window_s, b, w)
-        x0, x1 = b[0] - a[0], b[1] - a[1]
-        if math.sqrt(x0 * x0 + x1 * x1) < 1e-9:  # path ends or a vertical leg: the first leg's heading
-            x0, x1 = points[-1, 0] - points[0, 0], points[-1, 1] - points[0, 1]
-        nx = math.sqrt(x0 * x0 + x1 * x1)
-        _level_frame_into(x0 / nx, x1 / nx, 0.0 / nx, R_att[k])
-        polyline_at_into(points, cum, speed, t, P[k], V[k])
-        for i in range(3):
-            P[k, i] -= _mv3(R_att[k], offset_F, i)
+        body_track_at_into(points, cum, speed, offset_F, window_s, ts[k], P[k], V[k], R_att[k])
 
 
 @njit(cache=True)
@@ -242,58 +208,62 @@ def _interp_point(P, cum, s, out):
 
 
 @njit(cache=True)
-def uturn_sample(P, cum, speed, turn_s, window_m, t_cap, ts, Pout, V, R_att):
-    """sim.pipeline.UTurnReference: Pout, V (n, 3) = at(t), R_att (n, 3, 3) = attitude(t) at
-    t = min(ts[k], t_cap) for the position and min(ts[k], t_cap - 1e-9) for the attitude
-    (t_cap = inf: both passes; the pass time: only the first, as runner._OnePass)."""
+def _uturn_phase(L, T, speed, turn_s, t):
+    """UTurnReference.phase: (0 out / 1 turn / 2 back, arc length s m)."""
+    if t < T:
+        return 0, speed * max(t, 0.0)
+    if t < T + turn_s:
+        return 1, L
+    return 2, max(0.0, L - speed * (t - T - turn_s))
+
+
+@njit(cache=True)
+def uturn_at_into(P, cum, speed, turn_s, window_m, t_cap, t, p, v, R_att):
+    """sim.pipeline.UTurnReference: p, v (3,) = at(min(t, t_cap)), R_att (3, 3) =
+    attitude(min(t, t_cap - 1e-9)) (t_cap = inf: both passes; the pass time: the first only,
+    as UTurnFirstPass)."""
     K = cum.shape[0]
     L = cum[K - 1]
     T = L / speed
+    # position and velocity
+    ph, s = _uturn_phase(L, T, speed, turn_s, min(t, t_cap))
+    _interp_point(P, cum, s, p)
+    if ph == 1 or (ph == 2 and s <= 0.0):
+        v[0], v[1], v[2] = 0.0, 0.0, 0.0
+    else:
+        j = min(max(np.searchsorted(cum, s, side="right") - 1, 0), K - 2)
+        d0, d1, d2 = P[j + 1, 0] - P[j, 0], P[j + 1, 1] - P[j, 1], P[j + 1, 2] - P[j, 2]
+        nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        sg = 1.0 if ph == 0 else -1.0
+        v[0], v[1], v[2] = sg * (d0 / nd * speed), sg * (d1 / nd * speed), sg * (d2 / nd * speed)
+    # attitude: x starboard of the forward tangent (chord over +-window), turned in the turn
+    ta = min(t, t_cap - 1e-9)
+    ph, s = _uturn_phase(L, T, speed, turn_s, ta)
     a = np.empty(3)
     b = np.empty(3)
+    _interp_point(P, cum, s + window_m, b)
+    _interp_point(P, cum, s - window_m, a)
+    t0, t1 = b[0] - a[0], b[1] - a[1]
+    nt = math.sqrt(t0 * t0 + t1 * t1)
+    t0, t1, t2 = t0 / nt, t1 / nt, 0.0 / nt
+    x0, x1, x2 = 0.0 * t2 - 1.0 * t1, 1.0 * t0 - 0.0 * t2, 0.0 * t1 - 0.0 * t0
+    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+    if ph == 2:
+        x0, x1, x2 = -x0, -x1, -x2
+    elif ph == 1:
+        u = min(1.0, max(0.0, (ta - T) / turn_s))
+        ang = -math.pi * (u * u * (3.0 - 2.0 * u))
+        c, sn = math.cos(ang), math.sin(ang)
+        x0, x1, x2 = c * x0 - sn * x1 + 0.0 * x2, sn * x0 + c * x1 + 0.0 * x2, 0.0 * x0 + 0.0 * x1 + 1.0 * x2
+    _level_frame_into(x0, x1, x2, R_att)
+
+
+@njit(cache=True)
+def uturn_sample(P, cum, speed, turn_s, window_m, t_cap, ts, Pout, V, R_att):
+    """Rows k of Pout, V (n, 3), R_att (n, 3, 3) = uturn_at_into at ts[k]."""
     for k in range(ts.shape[0]):
-        # position and velocity
-        t = min(ts[k], t_cap)
-        if t < T:
-            ph, s = 0, speed * max(t, 0.0)
-        elif t < T + turn_s:
-            ph, s = 1, L
-        else:
-            ph, s = 2, max(0.0, L - speed * (t - T - turn_s))
-        _interp_point(P, cum, s, Pout[k])
-        if ph == 1 or (ph == 2 and s <= 0.0):
-            for i in range(3):
-                V[k, i] = 0.0
-        else:
-            j = min(max(np.searchsorted(cum, s, side="right") - 1, 0), K - 2)
-            d0, d1, d2 = P[j + 1, 0] - P[j, 0], P[j + 1, 1] - P[j, 1], P[j + 1, 2] - P[j, 2]
-            nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            sg = 1.0 if ph == 0 else -1.0
-            V[k, 0], V[k, 1], V[k, 2] = sg * (d0 / nd * speed), sg * (d1 / nd * speed), sg * (d2 / nd * speed)
-        # attitude: x starboard of the forward tangent (chord over +-window), turned in the turn
-        t = min(ts[k], t_cap - 1e-9)
-        if t < T:
-            ph, s = 0, speed * max(t, 0.0)
-        elif t < T + turn_s:
-            ph, s = 1, L
-        else:
-            ph, s = 2, max(0.0, L - speed * (t - T - turn_s))
-        _interp_point(P, cum, s + window_m, b)
-        _interp_point(P, cum, s - window_m, a)
-        t0, t1 = b[0] - a[0], b[1] - a[1]
-        nt = math.sqrt(t0 * t0 + t1 * t1)
-        t0, t1, t2 = t0 / nt, t1 / nt, 0.0 / nt
-        x0, x1, x2 = 0.0 * t2 - 1.0 * t1, 1.0 * t0 - 0.0 * t2, 0.0 * t1 - 0.0 * t0
-        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-        x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
-        if ph == 2:
-            x0, x1, x2 = -x0, -x1, -x2
-        elif ph == 1:
-            u = min(1.0, max(0.0, (t - T) / turn_s))
-            ang = -math.pi * (u * u * (3.0 - 2.0 * u))
-            c, sn = math.cos(ang), math.sin(ang)
-            x0, x1, x2 = c * x0 - sn * x1 + 0.0 * x2, sn * x0 + c * x1 + 0.0 * x2, 0.0 * x0 + 0.0 * x1 + 1.0 * x2
-        _level_frame_into(x0, x1, x2, R_att[k])
+        uturn_at_into(P, cum, speed, turn_s, window_m, t_cap, ts[k], Pout[k], V[k], R_att[k])
 
 
 # ------------------------------------------------------------------------- the step
@@ -328,8 +298,8 @@ def head_target_into(
         _mul_Bt_into(R_WF, R_HF_d, R_WH)
     elif not facing_into(axis, R_WH):
         return False
-    quat_from_R_into(R_WH, quat_d)
-    quat_to_R_into(quat_d[0], quat_d[1], quat_d[2], quat_d[3], R_WH)
+    R_to_quat_nb(R_WH, quat_d)
+    R_WH = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
     off = p_HF_d if track_link else cam_offset
     for i in range(3):
         p_WH_d[i] = p_cam[i] - _mv3(R_WH, off, i)
@@ -362,10 +332,8 @@ def control_point(
     else:
         link_in_head_into(q[7:], chain[0], chain[1], chain[2], chain[3], ctrl_body, R_JL, p_JL, R_HF, p_HF)
     # X_WH from the configuration (x, y, z, w stored), X_WH_d from the target
-    R_WH = np.empty((3, 3))
-    quat_to_R_into(q[6], q[3], q[4], q[5], R_WH)
-    R_WH_d = np.empty((3, 3))
-    quat_to_R_into(quat_d[0], quat_d[1], quat_d[2], quat_d[3], R_WH_d)
+    R_WH = _quat_xyzw_to_R(q[3], q[4], q[5], q[6])
+    R_WH_d = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
     R_WF = np.empty((3, 3))
     R_WF_d = np.empty((3, 3))
     _mat3_mul_into(R_WH, R_HF, R_WF)
@@ -407,8 +375,8 @@ def control_point(
     M6, tau_ff, B6 = control_terms(q, nu_H_d, *chain)
     quat_F = np.empty(4)
     quat_F_d = np.empty(4)
-    quat_from_R_into(R_WF, quat_F)
-    quat_from_R_into(R_WF_d, quat_F_d)
+    R_to_quat_nb(R_WF, quat_F)
+    R_to_quat_nb(R_WF_d, quat_F_d)
     pose_error_into(p_WF, quat_F, p_WF_d, quat_F_d, e_F)
     return M6, tau_ff, B6, ok
 
@@ -427,112 +395,113 @@ def governor_terms(q, B6, nu_F_d, Ad_HF, rate, chain):
     return ff_nom
 
 
-@njit(cache=True)
-def pose_pid_into(kp, ki, kd, integral, e_F, nu_F, nu_F_d, dt, MA, tau_ff, integral_limit, lim_p, lim_r, tau):
-    """control.pose.pose_pid with error_limit (lim_p m, lim_r rad): tau (6,) = MA a_c + tau_ff,
-    integral (6,) updated in place (clipped to +-integral_limit)."""
-    e = e_F.copy()
-    for lo, lim in ((0, lim_p), (3, lim_r)):
-        n = math.sqrt(e[lo] ** 2 + e[lo + 1] ** 2 + e[lo + 2] ** 2)
-        if n > lim:
-            for i in range(lo, lo + 3):
-                e[i] *= lim / n
-    a_c = np.empty(6)
-    for i in range(6):
-        integral[i] = min(max(integral[i] + e[i] * dt, -integral_limit), integral_limit)
-        a_c[i] = -(kp[i] * e[i] + kd[i] * (nu_F[i] - nu_F_d[i]) + ki[i] * integral[i])
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += MA[i, j] * a_c[j]
-        tau[i] = s + tau_ff[i]
+
+
+# -------------------------------------------------------------------------- the engine law
+# parameters: sim.laws.pack-ed flat float arrays, in this order
+P_FLAGS, P_GEO, P_PTS, P_CUM, P_OFF, P_EXT, P_WALL, P_FRAMES, P_PID, P_LIM = range(10)
+# P_EXT: [t, p (3), v (3), axis (3), R (9)] a reference Python supplied at time t
+# P_WALL: [plane offset m, stand-off m, pattern end s, normal (3)]
+# P_FRAMES: [R_HF_d (9), p_HF_d (3), camera in the head (3), R_JL (9), p_JL (3)]
 
 
 @njit(cache=True)
-def run_chunk(
-    n_steps, final, i0, q, zeta, Omega, t, integral, v_c, cur_speed,
-    P_ref, V_ref, A_ref, R_att, T_ref, rate_v, rate,
-    mode, track_link, wall_valid, n_wall, wall_offset, standoff, R_HF_d, p_HF_d, cam_offset,
-    ctrl_body, R_JL, p_JL, chain, thr,
-    pid, integral_limit, lim_p, lim_r, alloc, joint, q_jd, dt, substeps,
-    cur, normals,
-    T, Q, TH, Z, NU, THC, AE, TR,
-):
-    """Steps i0 .. i0 + n_steps - 1 of the inspection loop; the last one is not integrated when
-    ``final`` (the pattern ended there). References per step k: P_ref, V_ref, A_ref (n, 3),
-    R_att (n, 3, 3), the pattern clock T_ref (n,), the velocity scale rate_v (n,) (the
-    governor's rate in force when the step's reference was formed). State q, zeta, Omega,
-    integral (6,), v_c (3,) updated in place; rows i0.. of T, Q, TH, Z, NU, THC, AE, TR written.
+def _reference(p, t_ref, P, V, R):
+    """The pattern's reference at t_ref into P, V (3,), R (3,3); False: Python must supply it
+    (P_EXT is stamped with the time it holds)."""
+    flags, geo, cum, off, ext = p[P_FLAGS], p[P_GEO], p[P_CUM], p[P_OFF], p[P_EXT]
+    pts = p[P_PTS].reshape((cum.shape[0], 3))
+    kind = int(flags[F_KIND])
+    if kind == KIND_PYTHON or flags[F_NEED_AXIS] != 0.0:
+        if ext[0] != t_ref:
+            return False
+    if kind == KIND_POLYLINE:
+        polyline_at_into(pts, cum, geo[0], t_ref, P, V)
+        for i in range(3):
+            for j in range(3):
+                R[i, j] = 1.0 if i == j else 0.0
+    elif kind == KIND_BODY_TRACK:
+        body_track_at_into(pts, cum, geo[0], off, geo[2], t_ref, P, V, R)
+    elif kind == KIND_UTURN:
+        uturn_at_into(pts, cum, geo[0], geo[1], geo[2], geo[3], t_ref, P, V, R)
+    else:
+        P[:] = ext[1:4]
+        V[:] = ext[4:7]
+        R[:, :] = ext[10:19].reshape((3, 3))
+    return True
 
-    pid: (3, 6) kp, ki, kd; alloc: (u_min, u_max, fixed, w2); joint: (kp, kd, tau_max);
-    cur: (on, mean, std, phi, sqrt(1 - phi^2), min, max, dir_n (3)) of the Gauss-Markov
-    current (eq. 2.72-2.73), normals (n,) its standard normal draws.
-    Returns (steps recorded, status, t, current speed)."""
+
+@njit(cache=True)
+def inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF):
+    """control_point at the law's pattern clock x[0] and velocity scale x[2]: (M6, tau_ff, B6,
+    event) with event EVENT_NONE or why Python is needed first (nothing computed then)."""
+    flags, wall, fr = p[P_FLAGS], p[P_WALL], p[P_FRAMES]
+    P = np.empty(3)
+    V = np.empty(3)
+    R = np.empty((3, 3))
+    if not _reference(p, x[0], P, V, R):
+        return np.zeros((6, 6)), np.zeros(6), np.zeros((6, 0)), EVENT_REFERENCE
+    M6, tau_ff, B6, ok = control_point(
+        q, zeta, P, V, p[P_EXT][7:10], R, x[2], int(flags[F_MODE]), flags[F_TRACK_LINK] != 0.0,
+        flags[F_WALL_VALID] != 0.0, wall[3:6], wall[0], wall[1], fr[0:9].reshape((3, 3)), fr[9:12], fr[12:15],
+        int(flags[F_CTRL_BODY]), fr[15:24].reshape((3, 3)), fr[24:27], chain, e_F, nu_F, nu_F_d, Ad_HF,
+    )
+    if not ok:
+        return M6, tau_ff, B6, EVENT_VERTICAL_AXIS
+    if not np.isfinite(e_F.sum()):
+        return M6, tau_ff, B6, EVENT_NONFINITE_POSE_ERROR
+    return M6, tau_ff, B6, EVENT_NONE
+
+
+@njit(cache=True)
+def inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+    """The inspection controller's law for sim.engine (protocol in its docstring); p as the
+    P_* indices above (flags (7,) F_*, geo [speed m/s, turn s, window (s or m), t_cap s],
+    the trajectory's points (K*3) and arc lengths (K,), a body track's offset (3), P_EXT,
+    P_WALL, P_FRAMES, pid [kp, ki, kd] (18), lim (3) as pose_pid_nb).
+    x (9,) = [t_ref s (the pattern clock), rate (governor), rate of this step's reference,
+    PID integral (6)]; row <- [t_ref]. nu_cmd <- the head's reference twist (BODY), tau_c the
+    pose PID's BODY wrench (eq. 3.13 on the control link, mapped to the head).
+    Returns 0, 1 at the pattern's end (nothing integrated after the row), 2 for Python
+    (flags[F_EVENT] says why)."""
+    pid, lim, wall = p[P_PID], p[P_LIM], p[P_WALL]
     e_F = np.empty(6)
     nu_F = np.empty(6)
     nu_F_d = np.empty(6)
     Ad_HF = np.empty((6, 6))
+    M6, tau_ff, B, event = inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF)
+    if event != EVENT_NONE:
+        p[P_FLAGS][F_EVENT] = event
+        return 2
     MA = np.empty((6, 6))
-    tau = np.empty(6)
-    u_min, u_max, fixed, w2 = alloc
-    nr = u_max.shape[0]
-    nj = q_jd.shape[0]
-    tau_j = np.empty(nj)
-    h = dt / substeps
-    for k in range(n_steps):
-        i = i0 + k
-        M6, tau_ff, B6, ok = control_point(
-            q, zeta, P_ref[k], V_ref[k], A_ref[k], R_att[k], rate_v[k],
-            mode, track_link, wall_valid, n_wall, wall_offset, standoff, R_HF_d, p_HF_d, cam_offset,
-            ctrl_body, R_JL, p_JL, chain, e_F, nu_F, nu_F_d, Ad_HF,
-        )
-        if not ok:
-            return k, VERTICAL_AXIS, t, cur_speed
-        if not np.isfinite(e_F.sum()):
-            return k, NONFINITE_POSE_ERROR, t, cur_speed
-        for a in range(6):
-            for b in range(6):
-                s = 0.0
-                for c in range(6):
-                    s += M6[a, c] * Ad_HF[c, b]
-                MA[a, b] = s
-        pose_pid_into(pid[0], pid[1], pid[2], integral, e_F, nu_F, nu_F_d, dt, MA, tau_ff, integral_limit, lim_p, lim_r, tau)
-        if not np.isfinite(tau.sum()):
-            return k, NONFINITE_WRENCH, t, cur_speed
-        x = _allocate_wls(B6, tau, u_min, u_max, fixed, w2, 1e-6, 1e4, 1.0)
-        for j in range(nj):
-            tj = -joint[0] * (q[7 + j] - q_jd[j]) - joint[1] * zeta[6 + j]
-            tau_j[j] = min(max(tj, -joint[2]), joint[2])
-        T[i] = t
-        Q[i] = q
-        _thrust(Omega, thr[0], thr[7], TH[i])
-        Z[i] = zeta
-        TR[i] = T_ref[k]
-        for a in range(6):
+    for a in range(6):
+        for b in range(6):
             s = 0.0
-            for b in range(6):
-                s += Ad_HF[a, b] * nu_F_d[b]
-            NU[i, a] = s
-            s = 0.0
-            for b in range(nr):
-                s += B6[a, b] * x[b]
-            AE[i, a] = s - tau[a]
-        for b in range(nr):
-            THC[i, b] = x[b]
-        if cur[0] != 0.0:
-            for a in range(3):
-                v_c[a] = cur_speed * cur[7 + a]
-            dev = cur[3] * (cur_speed - cur[1]) + cur[2] * cur[4] * normals[k]
-            cur_speed = min(max(cur[1] + dev, cur[5]), cur[6])
-        if final and k == n_steps - 1:
-            return k + 1, OK, t, cur_speed
-        q1, z1, O1 = q, zeta, Omega
-        for _ in range(substeps):
-            q1, z1, O1 = rk4_step(q1, z1, O1, THC[i], tau_j, v_c, h, *thr, *chain)
-        if not np.isfinite(q1.sum() + z1.sum() + O1.sum()):
-            return k + 1, DIVERGED, t, cur_speed
-        q[:] = q1
-        zeta[:] = z1
-        Omega[:] = O1
-        t = t + dt
-    return n_steps, OK, t, cur_speed
+            for c in range(6):
+                s += M6[a, c] * Ad_HF[c, b]
+            MA[a, b] = s
+    a_c = np.empty(6)
+    integral = x[3:9]
+    saved = integral.copy()
+    pose_pid_nb(pid[0:6], pid[6:12], pid[12:18], lim, integral, e_F, nu_F, nu_F_d, dt, a_c)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += MA[i, j] * a_c[j]
+        tau_c[i] = s + tau_ff[i]
+    if not np.isfinite(tau_c.sum()):
+        integral[:] = saved  # nothing advanced: Python raises
+        p[P_FLAGS][F_EVENT] = EVENT_NONFINITE_WRENCH
+        return 2
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += Ad_HF[i, j] * nu_F_d[j]
+        nu_cmd[i] = s
+    B6[:, :] = B
+    row[0] = x[0]
+    if x[0] >= wall[2]:
+        return 1
+    x[0] = x[0] + dt * x[1]
+    x[2] = x[1]
+    return 0
