@@ -37,12 +37,13 @@ from seasnake.control.speed import SpeedGains, attainable_command, drag_exponent
 from seasnake.guidance.los import LOSParams, WaypointPath, los_arrays, los_step_nb
 from seasnake.physics import kernel
 from seasnake.physics.simulator import Plant, State
+from seasnake.sim.inspection_law import inspection_law
 
 RESATURATE_RAD = 0.02
 """A joint move (rad) since the last saturation that makes the joystick law recompute it."""
 
 N_PARAMS = 10
-JOYSTICK, PATH, STATION = 0, 1, 2
+JOYSTICK, PATH, STATION, INSPECTION = 0, 1, 2, 3  # INSPECTION: sim.inspection_law
 
 
 def pack(*arrays) -> tuple:
@@ -260,4 +261,6 @@ def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6,
         return joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     if law_id == PATH:
         return path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+    if law_id == INSPECTION:
+        return inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     return station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
