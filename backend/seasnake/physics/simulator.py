@@ -9,6 +9,7 @@ command a dead or saturated thruster into producing force.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,15 +66,25 @@ class State:
 
 @dataclass(frozen=True)
 class Plant:
-    """Dynamics + thrusters of one robot at a fixed step. Immutable; ``step`` is pure."""
+    """Dynamics + thrusters of one robot at a fixed step. Immutable; ``step`` is pure (its
+    result depends on its arguments only). The compiled kernel's scratch (``kernel_work``) is
+    one workspace per calling thread, which also caches M(q) of the last configuration seen.
+
+    For compiled loops (sim.engine): ``_chain`` (kernel.KernelChain), ``_kernel_thrusters``
+    (kernel.KernelThrusters) and a workspace from ``kernel.make_work(plant._chain)`` are the
+    arguments of ``kernel.plant_step_into`` / ``kernel.control_terms_into``; ``_args`` and
+    ``_thr_args`` those of the allocating API (``kernel.rk4_step`` etc.)."""
 
     robot: RobotModel
     thrusters: ThrusterBank
     dt: float = DEFAULT_CONTROL_DT_S  # control period: one ``step`` advances this much
     hydro: LinkHydro | None = None
     substeps: int = 2  # integration steps per control period (commands held over dt)
-    _args: tuple = field(init=False, repr=False, compare=False)
+    _args: tuple = field(init=False, repr=False, compare=False)  # the chain for the allocating kernel API
     _thr_args: tuple = field(init=False, repr=False, compare=False)
+    _chain: kernel.KernelChain = field(init=False, repr=False, compare=False)
+    _kernel_thrusters: kernel.KernelThrusters = field(init=False, repr=False, compare=False)
+    _works: dict = field(init=False, repr=False, compare=False)  # thread id -> kernel.KernelWork
     _zero_tau: np.ndarray = field(init=False, repr=False, compare=False)
     _zero_vc: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -84,6 +95,8 @@ class Plant:
             raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
         chain = kernel.ChainArrays.from_model(self.robot, self.hydro)
         object.__setattr__(self, "_args", chain.as_tuple())
+        object.__setattr__(self, "_chain", chain.kernel())
+        object.__setattr__(self, "_works", {})
         object.__setattr__(self, "_zero_tau", np.zeros(self.robot.n_joints))
         object.__setattr__(self, "_zero_vc", np.zeros(3))
         tb = self.thrusters
@@ -91,6 +104,12 @@ class Plant:
         object.__setattr__(
             self, "_thr_args", (tb.alive, tb.max_thrust_n, tb.min_thrust_n, model_id, tb.time_constant_s, tb.alpha, tb.beta, tb.ct)
         )
+        th = kernel.KernelThrusters(
+            np.ascontiguousarray(tb.alive, dtype=np.bool_), np.ascontiguousarray(tb.max_thrust_n, dtype=float),
+            np.ascontiguousarray(tb.min_thrust_n, dtype=float), model_id, float(tb.time_constant_s), float(tb.alpha),
+            float(tb.beta), float(tb.ct),
+        )
+        object.__setattr__(self, "_kernel_thrusters", th)
 
     @staticmethod
     def create(
@@ -112,6 +131,16 @@ class Plant:
     @property
     def integration_dt(self) -> float:
         return self.dt / self.substeps
+
+    def kernel_work(self) -> kernel.KernelWork:
+        """The calling thread's kernel workspace (made on first use). ``control_terms`` and
+        ``step`` share it, so a step from the state whose control terms were just computed
+        reuses M(q) in its first RK stage."""
+        key = threading.get_ident()
+        w = self._works.get(key)
+        if w is None:
+            w = self._works[key] = kernel.make_work(self._chain)
+        return w
 
     def initial_state(self, q: np.ndarray, zeta: np.ndarray | None = None, t: float = 0.0) -> State:
         q = np.asarray(q, float).copy()
@@ -137,13 +166,11 @@ class Plant:
         T_cmd = np.asarray(thrust_cmd, float)  # saturated and failure-masked in the kernel
         tau = self._zero_tau if tau_joint is None else np.asarray(tau_joint, float)
         vc = self._zero_vc if v_c_n is None else np.asarray(v_c_n, float)
-        if self.substeps == 1:
-            q1, z1, O1 = kernel.rk4_step(state.q, state.zeta, state.Omega, T_cmd, tau, vc, self.dt, *self._thr_args, *self._args)
-        else:
-            q1, z1, O1 = state.q, state.zeta, state.Omega
-            h = self.dt / self.substeps
-            for _ in range(self.substeps):
-                q1, z1, O1 = kernel.rk4_step(q1, z1, O1, T_cmd, tau, vc, h, *self._thr_args, *self._args)
+        q1, z1, O1 = np.empty_like(state.q), np.empty_like(state.zeta), np.empty_like(state.Omega)
+        kernel.plant_step_into(
+            state.q, state.zeta, state.Omega, T_cmd, tau, vc, self.dt, self.substeps,
+            self._kernel_thrusters, self._chain, self.kernel_work(), q1, z1, O1,
+        )
         # one finiteness check on the result; name the culprit only when it fails
         if not math.isfinite(q1.sum() + z1.sum() + O1.sum()):
             for name, v in (("thrust command", thrust_cmd), ("joint torque command", tau), ("ocean current", vc)):
@@ -153,4 +180,8 @@ class Plant:
 
     def control_terms(self, q: np.ndarray, nu_cmd: np.ndarray):
         """(M6 (6,6), tau_ff (6,), B6 (6,r)) at q for a controller; see kernel.control_terms."""
-        return kernel.control_terms(q, np.asarray(nu_cmd, float), *self._args)
+        M6, tau_ff, B6 = np.empty((6, 6)), np.empty(6), np.empty((6, self.thrusters.n))
+        kernel.control_terms_into(
+            np.asarray(q, float), np.asarray(nu_cmd, float), self._chain, self.kernel_work(), M6, tau_ff, B6
+        )
+        return M6, tau_ff, B6
