@@ -61,7 +61,7 @@ def _mission_plan_check(file: str, spec) -> int:
     envelope: print the planning error (exit 2) or the warnings."""
     from seasnake.errors import SeasnakeError
     from seasnake.mission.resolve import FileResolver
-    from seasnake.mission.runner import plan_mission
+    from seasnake.mission.plan import plan_mission
 
     files = FileResolver(Path(file).resolve().parent)  # the CLI's: files relative to the mission file
     try:
@@ -193,9 +193,8 @@ def _run(args: argparse.Namespace) -> int:
     import threading
 
     from seasnake.errors import SeasnakeError
-    from seasnake.mission.outputs import write_run_outputs
+    from seasnake.mission.execute import execute_run
     from seasnake.mission.resolve import FileResolver
-    from seasnake.mission.runner import run_mission
     from seasnake.mission.spec import MissionError, load_mission
 
     try:
@@ -204,6 +203,7 @@ def _run(args: argparse.Namespace) -> int:
             spec = spec.model_copy(update={"terrain": str(Path(args.terrain).resolve())})
         files = FileResolver(Path(args.mission).resolve().parent)  # files the CLI user named
         world = files.world(spec)
+        robot = files.robot(spec)  # the mission's robot: the run and its exports
     except (MissionError, SeasnakeError) as exc:
         print(f"seasnake run: {exc}", file=sys.stderr)
         return 2
@@ -212,24 +212,27 @@ def _run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())  # Ctrl-C: cancel, keep the data
     bar = _ProgressBar()
     print(f"seasnake run: {spec.name!r} ({len(spec.segments)} segments), outputs in {out}", file=sys.stderr)
+    written = []
+
+    def say(stage: str) -> None:
+        if not written:
+            bar.done()
+        written.append(stage)
+        print(f"  writing {stage}", file=sys.stderr)
+
     try:
-        result = run_mission(spec, world=world, resolver=files, progress=bar, cancel=stop.is_set)
+        run = execute_run(spec, world, out, robot=robot, progress=bar, cancel=stop.is_set, say=say)
     except SeasnakeError as exc:  # planning: nothing simulated
         bar.done()
         print(f"seasnake run: {exc}", file=sys.stderr)
         return 2
     finally:
         signal.signal(signal.SIGINT, previous)
-    bar.done()
-    from seasnake.robot import build_model, eely500
-
-    paths = write_run_outputs(
-        result, out, robot=build_model(eely500()), terrain_mesh=world.terrain.mesh if world.terrain else None, spec=spec,
-        progress=lambda m: print(f"  writing {m}", file=sys.stderr),
-    )
-    s = result.summary
+    if not written:
+        bar.done()
+    s = run.summary
     rows = [
-        ("status", s["status"] + (f" ({s['reason']})" if s["reason"] else "")),
+        ("status", str(run.status) + (f" ({run.reason})" if run.reason else "")),
         ("simulated", f"{s['duration_s']:.1f} s in {s['wall_time_s']:.1f} s ({_fmt(s['real_time_factor'])}x real time)"),
         ("distance", f"{s['distance_m']:.1f} m"),
         ("ideal propulsive energy", f"{s['energy_J'] / 3600:.1f} Wh (mean {_fmt(s['propulsive_power_mean_W'])} W)"),
@@ -250,8 +253,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"  {k:<{width}}  {v}")
     for w in s["warnings"]:
         print(f"  warning: {w}")
-    print(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
-    return 0 if result.ok else 1
+    if run.outputs_error:
+        print(f"seasnake run: {run.outputs_error}", file=sys.stderr)
+    print(f"wrote {len(run.files)} files to {out}: {', '.join(run.files)}")
+    return 0 if run.ok else 1
 
 
 def _mission_export(args: argparse.Namespace) -> int:

@@ -10,7 +10,11 @@ import pytest
 
 from seasnake.control.envelope import DEFAULT_CACHE
 from seasnake.mission.envelope_check import WARN_SHARE, check_currents, design_current
-from seasnake.mission.runner import REPO_DIR, MissionRunError, plan_mission, resolve_terrain, run_mission
+from seasnake.mission.errors import MissionRunError
+from seasnake.mission.plan import plan_mission
+from seasnake.mission.runner import run_mission
+from seasnake.mission.world import resolve_terrain
+from seasnake.paths import REPO_DIR
 from seasnake.mission.spec import load_mission, parse_mission
 
 
@@ -25,7 +29,7 @@ def with_current(spec, **current):
 
 
 def inward_deg(world) -> float:
-    n = world.sidecar["face"]["outward_normal_ned"]
+    n = world.sidecar.wall.outward_normal_ned
     return math.degrees(math.atan2(-n[1], -n[0])) % 360.0
 
 

@@ -80,11 +80,12 @@ def pipeline(robot):
 def test_pipeline_inspection_meets_check_3(pipeline):
     seg = pipeline.summary["segments"][0]
     assert pipeline.status == "completed", pipeline.reason
-    assert seg["lateral_rms_m"] <= 0.15
+    # the lateral error over the pipe is the recorded cross-track (NaN in the turn beyond its
+    # end), one figure per quantity: no second lateral figure from the pipeline module
+    assert seg["cross_track_rms_m"] <= 0.15 and "lateral_rms_m" not in seg
     assert seg["coverage"] >= 0.90
     assert pipeline.summary["collisions"] == 0 and pipeline.summary["min_clearance_m"] > 0.0
-    # the recorded cross-track is the lateral error over the pipe (NaN in the turn beyond its end)
-    assert pipeline.summary["cross_track_rms_m"] <= 0.15
+    assert pipeline.summary["cross_track_rms_m"] == seg["cross_track_rms_m"]
     assert np.isnan(pipeline.recording["cross_track"]).any()
     # one side sees at most about two thirds of the upper half; the pass back adds the rest
     assert 0.4 <= seg["coverage_pass1"] <= 0.70

@@ -13,7 +13,11 @@ import pytest
 
 from seasnake.mission import bounds as B
 from seasnake.mission.recording import COLUMNS
-from seasnake.mission.runner import REPO_DIR, MissionRunError, RunnerSettings, check_plan_bounds, plan_mission, resolve_terrain
+from seasnake.mission.errors import MissionRunError
+from seasnake.mission.plan import check_plan_bounds, plan_mission
+from seasnake.mission.settings import RunnerSettings
+from seasnake.mission.world import resolve_terrain
+from seasnake.paths import REPO_DIR
 from seasnake.mission.spec import MissionError, json_schema, load_mission, parse_mission
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -160,9 +164,9 @@ def test_the_memory_estimate_is_rows_times_columns_times_8():
 def test_the_lawnmower_estimate_is_a_lower_bound_of_the_plan():
     spec = load_mission(MISSIONS / "seabed_lawnmower.yaml")
     world = resolve_terrain(spec, REPO_DIR)
-    from seasnake.mission.runner import load_robot_for
+    from seasnake.mission.resolve import FileResolver
 
-    planned = plan_mission(spec, world, load_robot_for(spec)).segments[0].duration_s
+    planned = plan_mission(spec, world, FileResolver().robot(spec)).segments[0].duration_s
     est, field = B.segment_time_s(spec.segments[0])
     assert field == "polygon_ne_m" and 0.7 * planned < est <= planned  # lines without the turns
 
@@ -170,14 +174,14 @@ def test_the_lawnmower_estimate_is_a_lower_bound_of_the_plan():
 def test_plan_checks_the_durations_only_the_terrain_gives():
     """A wall mapping's height comes from the terrain: overlap 0.99 on the demo wall passes the
     spec (one 120 s line) and is refused when planned (33.7 h of lines)."""
-    from seasnake.mission.runner import load_robot_for
+    from seasnake.mission.resolve import FileResolver
 
     spec = load_mission(MISSIONS / "demo_wall_mapping.yaml")
     data = spec.model_dump(mode="json")
     data["segments"][0]["overlap"] = 0.99
     fine = parse_mission(data)
     with pytest.raises(MissionRunError, match=r"segments\[0\] \(wall_mapping\): planned to take 1\d+ s .* over the limit of 21600 s"):
-        plan_mission(fine, resolve_terrain(fine, REPO_DIR), load_robot_for(fine))
+        plan_mission(fine, resolve_terrain(fine, REPO_DIR), FileResolver().robot(fine))
 
 
 class _Planned:

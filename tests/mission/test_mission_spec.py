@@ -99,11 +99,11 @@ def test_json_schema_names_the_segment_types():
 
 def test_hydrodynamics_profile_override_reaches_the_robot():
     """A mission may fly the thesis's damping instead of the robot file's (issue 10)."""
-    from seasnake.mission.runner import load_robot_for
+    from seasnake.mission.resolve import FileResolver
 
     base = {"version": 1, "segments": [{"type": "joystick", "duration_s": 1.0, "schedule": [{"t_start_s": 0, "t_end_s": 1, "surge": 1.0}]}]}
-    assert load_robot_for(parse_mission(base)).spec.hydrodynamics.profile == "physical"
+    assert FileResolver().robot(parse_mission(base)).spec.hydrodynamics.profile == "physical"
     spec = parse_mission({**base, "hydrodynamics_profile": "thesis_eq260"})
-    assert load_robot_for(spec).spec.hydrodynamics.profile == "thesis_eq260"
+    assert FileResolver().robot(spec).spec.hydrodynamics.profile == "thesis_eq260"
     with pytest.raises(MissionError, match="hydrodynamics_profile"):
         parse_mission({**base, "hydrodynamics_profile": "linear"})

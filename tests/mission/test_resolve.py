@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from seasnake.mission.resolve import FileResolver, MissionRefError, StoreResolver, bundled_robots
-from seasnake.mission.runner import MissionRunError, run_mission
+from seasnake.mission.errors import MissionRunError
+from seasnake.mission.runner import run_mission
 from seasnake.mission.spec import load_mission, parse_mission
 from seasnake.mission.store import Store
 

@@ -9,7 +9,10 @@ import pytest
 
 from seasnake.guidance.errors import GuidanceError
 from seasnake.mission.recording import COLUMNS, Recording, RecordingError
-from seasnake.mission.runner import MissionRunError, RunnerSettings, resolve_terrain, run_mission
+from seasnake.mission.errors import MissionRunError
+from seasnake.mission.runner import run_mission
+from seasnake.mission.settings import RunnerSettings
+from seasnake.mission.world import World, resolve_terrain
 from seasnake.mission.spec import parse_mission
 
 REPO = Path(__file__).resolve().parents[2]
@@ -140,22 +143,96 @@ def test_cancel_keeps_what_was_recorded(robot):
 
 
 def test_a_failing_segment_ends_the_run_as_failed_with_the_data_so_far(robot):
+    """The second segment pushes the head past the guard's divergence limit (set between what
+    the gentle first segment and full surge reach): status failed, the reason names the segment,
+    the first segment's data is kept."""
+    spec = mission(segments=[
+        {"type": "joystick", "duration_s": 8.0, "schedule": [{"t_start_s": 0, "t_end_s": 8, "surge": 0.1}]},
+        {"type": "joystick", "duration_s": 30.0, "schedule": [{"t_start_s": 0, "t_end_s": 30, "surge": 1.0}]},
+    ])
+    res = run_mission(spec, robot=robot, settings=RunnerSettings(divergence_speed_m_s=0.3))
+    assert res.status == "failed"
+    assert res.reason.startswith("segments[1] (joystick)") and "diverged" in res.reason
+    seg = res.recording["segment"]
+    assert set(seg) == {0.0, 1.0}
+    assert res.recording.t[seg == 0][-1] == pytest.approx(8.0, abs=0.03)
+    assert 8.0 < res.last_good_time_s < 38.0
+    assert res.summary["status"] == "failed" and res.summary["reason"] == res.reason
+
+
+PIPE_CROSSING = dict(
+    # across the pipe at n = -20 m (axis at e = -0.36 m, 19.87 m deep, top 19.62 m), 1.7 m above
+    # the seabed: the straight line passes the pipe top 1.1 m off, less than the margin
+    terrain="terrain/pipeline.ply",
+    start={"position_ned_m": [-20.0, -5.36, 18.3], "yaw_deg": 90.0},
+    segments=[{"type": "transit", "goal": {"position_ned_m": [-20.0, 7.64, 18.3], "yaw_deg": 90.0},
+               "margin_m": 1.2, "time_limit_s": 20.0, "speed_m_s": 0.3}],
+)
+
+
+@pytest.fixture(scope="module")
+def transit_run(robot):
+    return run_mission(mission(**PIPE_CROSSING), robot=robot, base_dir=REPO)
+
+
+def test_a_transit_is_planned_before_the_flight_and_flown_around_the_obstacle(robot, transit_run):
+    """OMPL runs at planning time (the plan holds the path and its LOS waypoints); the robot
+    flies it to the goal past the pipe the straight line comes too close to, without a collision."""
+    from seasnake.mission.plan import TransitPlan
+    from seasnake.world.planning import pose_to_configuration
+
+    spec = mission(**PIPE_CROSSING)
+    world = resolve_terrain(spec, REPO)
+    col = world.collider(robot)
+    start = np.array([-20.0, -5.36, 18.3, math.pi / 2, 0.0])
+    goal = np.array([-20.0, 7.64, 18.3, math.pi / 2, 0.0])
+    line = [start + t * (goal - start) for t in np.linspace(0.0, 1.0, 60)]
+    assert min(col.clearance(pose_to_configuration(robot, p)).distance_m for p in line) < 1.2
+
+    res = transit_run
+    assert res.status == "completed", res.reason
+    ps = res.plan.segments[0]
+    assert isinstance(ps.plan, TransitPlan)
+    np.testing.assert_array_equal(ps.plan.start, start)
+    assert ps.duration_s == pytest.approx(ps.plan.planned.length_m / 0.3)
+    assert res.recording.meta["paths_ned"][0] == ps.path_ned.tolist()
+    rec = res.recording
+    assert np.linalg.norm(rec["p_n"][-1] - goal[:3]) < 2.0  # inside the last acceptance radius
+    # the plan keeps the margin where the straight line does not (its LOS waypoints are the
+    # planned poses thinned); the flight, which tracks it with some error, touches nothing
+    planned = ps.plan.planned.poses
+    assert min(col.clearance(robot.configuration(p[:3], p[3:7], robot.straight())).distance_m for p in planned) >= 1.2
+    assert all(any(np.allclose(w, p[:3]) for p in planned) for w in ps.path_ned)
+    s = res.summary
+    assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
+    assert any(e.kind == "info" and "OMPL transit path" in e.message for e in rec.events)
+    assert not any(e.kind == "warning" for e in rec.events)  # started where it was planned to
+
+
+def test_a_transit_start_is_checked_at_planning_time(robot):
     """The first segment ends 1 m above the seabed; the transit that follows keeps a 1.5 m
-    margin, so its start (known only once the first segment has flown) is invalid: status
-    failed, the reason names the segment, the first segment's data is kept."""
+    margin, so its planned start is invalid: refused before anything is simulated. After a
+    joystick segment (an end known only once flown) a transit cannot be planned: refused too."""
+    called = []
     spec = parse_mission({
         "version": 1, "terrain": "terrain/pipeline.ply", "start": {"position_ned_m": [-20.0, -5.0, 19.0]},
         "segments": [
-            {"type": "joystick", "duration_s": 8.0, "schedule": [{"t_start_s": 0, "t_end_s": 8, "surge": 0.5}]},
+            {"type": "waypoints", "points_ned_m": [[-20, -5, 19], [-14, -5, 19]]},
             {"type": "transit", "goal": {"position_ned_m": [0.0, -5.0, 15.0]}, "margin_m": 1.5, "time_limit_s": 1.0},
         ],
     })
-    res = run_mission(spec, robot=robot, base_dir=REPO)
-    assert res.status == "failed"
-    assert res.reason.startswith("segments[1] (transit)") and "start" in res.reason
-    assert res.last_good_time_s == pytest.approx(8.0)
-    assert set(res.recording["segment"]) == {0.0}
-    assert res.summary["status"] == "failed" and res.summary["reason"] == res.reason
+    with pytest.raises(MissionRunError, match=r"segments\[1\] \(transit\): start pose"):
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    spec = parse_mission({
+        "version": 1, "terrain": "terrain/pipeline.ply", "start": {"position_ned_m": [-20.0, -5.0, 15.0]},
+        "segments": [
+            {"type": "joystick", "duration_s": 8.0},
+            {"type": "transit", "goal": {"position_ned_m": [0.0, -5.0, 15.0]}},
+        ],
+    })
+    with pytest.raises(MissionRunError, match=r"segments\[1\] \(transit\): follows a joystick segment"):
+        run_mission(spec, robot=robot, base_dir=REPO, progress=called.append)
+    assert called == []
 
 
 def test_divergence_is_a_failure_with_the_last_good_time(robot):
@@ -236,7 +313,6 @@ def test_inside_terrain_votes_over_upward_rays():
     beside the wall and under its overhang is not. Under the embedded pipe the seabed is cut
     away (a gap in the surface): a single vertical ray meets the pipe's underside from the
     water side there, the tilted rays meet the seabed from below and outvote it."""
-    from seasnake.mission.runner import World
     from seasnake.world.terrain import load_terrain_file
 
     pipe = World(load_terrain_file(REPO / "terrain" / "pipeline.ply", up="ned"))

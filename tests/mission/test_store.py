@@ -46,6 +46,13 @@ def spec(terrain: str | None = None, name: str = "m", **kw) -> MissionSpec:
     return parse_mission(d)
 
 
+def wall_sidecar(n_faces: int = 12, **face) -> dict:
+    """A wall sidecar that parses (``world.sidecar``) for a mesh of ``n_faces`` faces."""
+    return {"name": "box", "triangles": n_faces, "top_depth_m": 0.0, "seabed_depth_m": 3.0,
+            "face": {"face_index_range": [0, n_faces], "n_range_m": [-1.0, 1.0], "nominal_east_m": 0.0,
+                     "outward_normal_ned": [0.0, -1.0, 0.0], "east_profile_m": [[0.0, 0.0], [3.0, 0.0]], **face}}
+
+
 def snapshot(s: Store) -> tuple:
     """Files under the data directory (not the database itself) and row counts."""
     files = sorted(
@@ -264,6 +271,13 @@ def test_bad_uploads_leave_directory_and_tables_unchanged(st, monkeypatch):
         st.add_terrain(box_stl(), "box.stl", sidecar={"face": {}, "triangles": 99})
     with pytest.raises(StoreError, match="neither 'face'"):
         st.add_terrain(box_stl(), "box.stl", sidecar={"name": "x"})
+    # parsed as the planners read it: errors name the file and the field
+    with pytest.raises(StoreError, match=r"sidecar 'box.stl': face.outward_normal_ned: missing"):
+        st.add_terrain(box_stl(), "box.stl", sidecar={"face": {}, "triangles": 12})
+    with pytest.raises(StoreError, match=r"face.face_index_range: faces up to 40 in a mesh of 12 faces"):
+        st.add_terrain(box_stl(), "box.stl", sidecar=wall_sidecar(face_index_range=[0, 40]))
+    with pytest.raises(StoreError, match=r"face.outward_normal_ned: must be a unit vector"):
+        st.add_terrain(box_stl(), "box.stl", sidecar=wall_sidecar(outward_normal_ned=[0.0, -2.0, 0.0]))
     assert snapshot(st) == before
 
     # a failure after the mesh file was written (here: writing the sidecar) removes the file
@@ -278,7 +292,7 @@ def test_bad_uploads_leave_directory_and_tables_unchanged(st, monkeypatch):
 
     monkeypatch.setattr(store_mod, "write_atomic", failing)
     with pytest.raises(OSError, match="No space"):
-        st.add_terrain(box_stl(), "late.stl", sidecar={"face": {}, "triangles": 12})
+        st.add_terrain(box_stl(), "late.stl", sidecar=wall_sidecar())
     assert len(written) == 1 and not written[0].exists()
     assert snapshot(st) == before
 

@@ -22,6 +22,7 @@ import trimesh
 
 from seasnake.mission.recording import COLUMNS, Recording
 from seasnake.mission.spec import parse_mission
+from seasnake.mission.status import RunStatus
 from seasnake.robot import build_model, eely500
 from seasnake.server import scene as S
 from seasnake.server.viewer import Playback, RunProgress, Viewer, ViewerBackend, ViewerError
@@ -92,7 +93,7 @@ class MemoryBackend:
         return "run1"
 
     def run_status(self, run_id):
-        return RunProgress("done", 1.0)
+        return RunProgress(RunStatus.COMPLETED, 1.0)
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import statistics
 
-from seasnake.mission.runner import resolve_terrain, run_mission
+from seasnake.mission.runner import run_mission
 from seasnake.mission.spec import load_mission, parse_mission
+from seasnake.mission.world import resolve_terrain
 from seasnake.paths import MISSIONS_DIR, REPO_DIR
 from seasnake.robot import build_model, eely500
 

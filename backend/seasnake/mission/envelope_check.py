@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from seasnake.control.envelope import DEFAULT_CACHE, EnvelopeCache, FlightEnvelope, shape_from_joints
+from seasnake.robot.quaternion import matrix_from_wxyz, wxyz_from_rpy
 
 WARN_SHARE = 0.8
 """A current above this share of the envelope's limit gets a planning warning."""
@@ -108,34 +109,34 @@ def _link3_yaw_in_head(robot, q_joints: np.ndarray) -> float:
 
 def _shapes_over(spec, robot, t0: float, duration_s: float) -> list[np.ndarray]:
     """The shapes of body_shape / joint_schedule active in [t0, t0 + duration]."""
-    from seasnake.mission.runner import _shape
+    from seasnake.mission.plan import shape_angles
 
-    out = [_shape(robot, spec.body_shape)]
+    out = [shape_angles(robot, spec.body_shape)]
     for c in sorted(spec.joint_schedule, key=lambda c: c.time_s):
         if c.time_s <= t0:
-            out = [_shape(robot, c.shape)]
+            out = [shape_angles(robot, c.shape)]
         elif c.time_s < t0 + max(duration_s, 0.0):
-            out.append(_shape(robot, c.shape))
+            out.append(shape_angles(robot, c.shape))
     return out
 
 
 def segment_flights(spec, ps, robot, t0: float) -> list[SegmentFlight]:
     """The shapes and link-3 headings planned segment ``ps`` flies (see the module doc)."""
-    from seasnake.mission.runner import _quat_wxyz, survey_shape
+    from seasnake.mission.plan import survey_shape
 
     kind = ps.kind
     if kind == "lawnmower":
         shape = survey_shape(robot) if spec.body_shape == "straight" else _shapes_over(spec, robot, t0, 0.0)[0]
         return [SegmentFlight(shape, tuple(_tangent_headings(ps.path_ned)) or ALL_HEADINGS_DEG)]
     if kind == "pipeline":
-        ref = ps.data["ref"]
+        ref = ps.plan.ref
         ts = np.arange(0.0, ps.duration_s + 1e-9, 1.0)
         heads = sorted({round(_heading_deg(np.asarray(ref.attitude(min(t, ref.duration_s - 1e-9)))), 3) for t in ts})
-        return [SegmentFlight(ps.data["shape"], tuple(heads))]
+        return [SegmentFlight(ps.plan.shape, tuple(heads))]
     if kind == "wall_mapping":
         from seasnake.sim.inspection import along_wall_rotation
 
-        h = round(_heading_deg(along_wall_rotation(ps.data["inward"])), 3)
+        h = round(_heading_deg(along_wall_rotation(ps.plan.inward)), 3)
         return [SegmentFlight(q, (h,)) for q in _shapes_over(spec, robot, t0, 0.0)]
     shapes = _shapes_over(spec, robot, t0, ps.duration_s)
     if kind == "transit":
@@ -148,7 +149,8 @@ def segment_flights(spec, ps, robot, t0: float) -> list[SegmentFlight]:
         else:  # joystick: the start pose's link-3 heading
             from seasnake.control.envelope import link_in_head
 
-            R_WH = pin.Quaternion(*_quat_wxyz(spec.start)).toRotationMatrix()
+            st = spec.start
+            R_WH = matrix_from_wxyz(wxyz_from_rpy(math.radians(st.roll_deg), math.radians(st.pitch_deg), math.radians(st.yaw_deg)))
             heads = (round(_heading_deg(R_WH @ link_in_head(robot, q).rotation), 3),)
         out.append(SegmentFlight(q, heads))
     return out

@@ -51,6 +51,7 @@ from scipy.spatial.transform import Rotation
 
 from seasnake.errors import SeasnakeError
 from seasnake.mission.recording import Recording, plain_json, write_atomic
+from seasnake.robot.quaternion import xyzw_from_wxyz
 
 T_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 WORLD_FRAME = "world"
@@ -108,7 +109,7 @@ def frame_poses_ned(recording: Recording, robot, rows: np.ndarray | None = None)
     for k, i in enumerate(rows):
         qw = quat[i]
         q[0:3] = p_n[i]
-        q[3:7] = qw[[1, 2, 3, 0]] / np.linalg.norm(qw)
+        q[3:7] = xyzw_from_wxyz(qw / np.linalg.norm(qw))
         q[7:] = qj[i]
         pin.framesForwardKinematics(robot.model, data, q)
         for j, f in enumerate(fids):
@@ -354,14 +355,6 @@ def state_schema(recording: Recording) -> dict:
 
 def _stamp(ns: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-def _vec(v) -> dict:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _quat(xyzw) -> dict:
-    return {"x": float(xyzw[0]), "y": float(xyzw[1]), "z": float(xyzw[2]), "w": float(xyzw[3])}
 
 
 _IDENTITY_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}

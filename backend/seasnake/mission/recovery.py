@@ -213,7 +213,7 @@ def _terrain_row(folder: Path, meta: dict | None, salvaged: dict | None) -> tupl
         if side is None:
             raise _Unreadable(f"{SIDECAR_NAME} is not a JSON object")
         try:
-            kind = _sidecar_kind(side, filename)
+            kind = _sidecar_kind(side, filename, stats["triangles"])
         except Exception as exc:
             raise _Unreadable(str(exc)) from None
         sidecar = SIDECAR_NAME

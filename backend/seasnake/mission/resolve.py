@@ -21,15 +21,17 @@ whether some path exists: every unknown reference gets the same message.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Protocol
 
-from seasnake.mission.runner import REPO_DIR, MissionRunError, World
+from seasnake.mission.errors import MissionRunError
+from seasnake.mission.world import World
+from seasnake.paths import REPO_DIR
 from seasnake.mission.spec import MissionError, MissionSpec
 from seasnake.robot import build_model, eely500
 from seasnake.robot.model import RobotModel
 from seasnake.robot.spec import RobotSpec, load_robot
+from seasnake.world.sidecar import load_sidecar, parse_sidecar
 
 
 class MissionRefError(MissionError):
@@ -127,8 +129,7 @@ class FileResolver:
             return World()
         terrain = load_terrain_file(path, up=spec.terrain_up)
         side = path.with_suffix(".json")
-        sidecar = json.loads(side.read_text()) if side.is_file() else None
-        return World(terrain, sidecar, str(path))
+        return World(terrain, load_sidecar(side) if side.is_file() else None, str(path))
 
     def robot(self, spec: MissionSpec) -> RobotModel:
         return _model(self.robot_spec(spec), spec)
@@ -186,7 +187,8 @@ class StoreResolver:
             return World()
         tid = self.terrain_id(spec.terrain)
         t = self.store.get_terrain(tid)
-        return World(self.store.load_terrain(tid), self.store.terrain_sidecar(tid), t["name"])
+        side = self.store.terrain_sidecar(tid)
+        return World(self.store.load_terrain(tid), None if side is None else parse_sidecar(side, t["filename"]), t["name"])
 
     def robot(self, spec: MissionSpec) -> RobotModel:
         return bundled_model(spec)

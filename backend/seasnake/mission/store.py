@@ -62,7 +62,9 @@ from typing import Any, Callable, Iterator, Sequence
 from seasnake.errors import SeasnakeError
 from seasnake.mission.recording import write_atomic
 from seasnake.mission.spec import MissionError, MissionSpec, load_mission, parse_mission
+from seasnake.mission.status import ENDINGS, RunStatus
 from seasnake.world import terrain as _terrain
+from seasnake.world.sidecar import SidecarError, parse_sidecar
 
 log = logging.getLogger("seasnake.store")
 
@@ -77,9 +79,9 @@ MAX_TERRAIN_BYTES = 256 * 1024 * 1024
 """Default upload cap (bytes): a 5M-triangle binary STL (the terrain loader's cap) is 250 MB."""
 BUSY_TIMEOUT_S = 10.0
 
-RUN_STATUSES = ("queued", "running", "completed", "failed", "cancelled", "interrupted")
-ACTIVE_STATUSES = ("queued", "running")
-FINISH_STATUSES = ("completed", "failed", "cancelled")
+RUN_STATUSES = tuple(s.value for s in RunStatus)  # the runs.status column's CHECK
+ACTIVE_STATUSES = tuple(s.value for s in RunStatus if s.active)
+FINISH_STATUSES = tuple(s.value for s in ENDINGS)
 UP_CONVENTIONS = tuple(_terrain.UP_CONVENTIONS)
 
 _ID_RE = re.compile(r"^[0-9a-f]{12}$")
@@ -395,16 +397,18 @@ def _finite(name: str, value: Any, *, lo: float | None = None, hi: float | None 
     return x
 
 
-def _sidecar_kind(sidecar: dict, filename: str) -> str:
-    """'wall' (has the steep-wall ``face`` block) or 'pipeline' (has ``centreline_ned_m``)."""
-    if "face" in sidecar:
-        return "wall"
-    if "centreline_ned_m" in sidecar:
-        return "pipeline"
-    raise StoreError(
-        f"sidecar of terrain {filename!r}: has neither 'face' (wall) nor 'centreline_ned_m' "
-        f"(pipeline); keys are {sorted(sidecar)}"
-    )
+def _sidecar_kind(sidecar: dict, filename: str, n_faces: int | None = None) -> str:
+    """'wall' or 'pipeline': the kind of a sidecar that parses (``world.sidecar``) and, given the
+    mesh's face count, whose face index ranges lie in the mesh; StoreError naming the field."""
+    try:
+        side = parse_sidecar(sidecar, filename)
+    except SidecarError as exc:
+        raise StoreError(str(exc)) from None
+    part = side.wall or side.pipe
+    if n_faces is not None and part.faces.stop > n_faces:
+        field = "face.face_index_range" if side.wall is not None else "pipe.face_index_range"
+        raise StoreError(f"sidecar {filename!r}: {field}: faces up to {part.faces.stop} in a mesh of {n_faces} faces")
+    return side.kind
 
 
 def _terrain_row(r: sqlite3.Row) -> dict:
@@ -441,7 +445,7 @@ def _run_row(r: sqlite3.Row) -> dict:
         "mission_name": r["mission_name"],
         "terrain": r["terrain"],
         "spec": MissionSpec.model_validate_json(r["spec"]),
-        "status": r["status"],
+        "status": RunStatus(r["status"]),
         "progress": r["progress"],
         "sim_time_s": r["sim_time_s"],
         "eta_s": r["eta_s"],
@@ -742,7 +746,6 @@ class Store:
         if sidecar is not None:
             if not isinstance(sidecar, dict):
                 raise StoreError(f"sidecar of terrain {filename!r}: must be a JSON object, got {type(sidecar).__name__}")
-            kind = _sidecar_kind(sidecar, str(filename))
             frame = sidecar.get("frame", "NED")
             if frame != "NED":
                 raise StoreError(f"sidecar of terrain {filename!r}: frame is {frame!r}, the store keeps NED sidecars")
@@ -757,6 +760,7 @@ class Store:
                     f"sidecar of terrain {filename!r}: cleaning removed {removed} faces, so the "
                     "sidecar's face index ranges would not match the mesh"
                 )
+            kind = _sidecar_kind(sidecar, str(filename), stats["triangles"])
             sidecar_bytes = json.dumps(_jsonable(sidecar, "sidecar"), indent=1).encode()
         tid = _new_id()
         folder = self.data_dir / "terrains" / tid
@@ -969,17 +973,17 @@ class Store:
         self._run_meta(rid)
         return self.get_run(rid)
 
-    def _status(self, c: sqlite3.Connection, run_id: str) -> str:
+    def _status(self, c: sqlite3.Connection, run_id: str) -> RunStatus:
         r = c.execute("SELECT status FROM runs WHERE id = ?", (run_id,)).fetchone()
         if r is None:
             raise NotFoundError("run", run_id)
-        return r[0]
+        return RunStatus(r[0])
 
     def start_run(self, run_id: str) -> dict:
         """queued -> running (sets started_at)."""
         with self._tx() as c:
             status = self._status(c, run_id)
-            if status != "queued":
+            if status != RunStatus.QUEUED:
                 raise ConflictError(f"run {run_id} is {status}; only a queued run can start")
             c.execute(
                 "UPDATE runs SET status = 'running', started_at = ?, progress = 0, sim_time_s = 0 WHERE id = ?",
@@ -1011,17 +1015,17 @@ class Store:
         cancelled). A finished run is a ConflictError."""
         with self._tx() as c:
             status = self._status(c, run_id)
-            if status == "queued":
+            if status == RunStatus.QUEUED:
                 c.execute(
                     "UPDATE runs SET status = 'cancelled', cancel_requested = 1, finished_at = ?,"
                     " error = 'cancelled before it started' WHERE id = ?",
                     (_now(), run_id),
                 )
-            elif status == "running":
+            elif status == RunStatus.RUNNING:
                 c.execute("UPDATE runs SET cancel_requested = 1 WHERE id = ?", (run_id,))
             else:
                 raise ConflictError(f"run {run_id} is {status}; only a queued or running run can be cancelled")
-        if status == "queued":
+        if status == RunStatus.QUEUED:
             self._run_meta(run_id)
         return self.get_run(run_id)
 
@@ -1039,9 +1043,10 @@ class Store:
         (non-finite numbers become null). completed sets progress to 1."""
         if status not in FINISH_STATUSES:
             raise StoreError(f"run {run_id}: finish status must be one of {FINISH_STATUSES}, got {status!r}")
-        if status == "failed" and not error:
+        status = RunStatus(status)
+        if status == RunStatus.FAILED and not error:
             raise StoreError(f"run {run_id}: a failed run needs an error (the reason)")
-        if status == "completed" and error:
+        if status == RunStatus.COMPLETED and error:
             raise StoreError(f"run {run_id}: a completed run has no error, got {error!r}")
         if error is not None and not isinstance(error, str):
             raise StoreError(f"run {run_id}: error must be a string, got {type(error).__name__}")
@@ -1051,13 +1056,13 @@ class Store:
         last_good = _finite(f"run {run_id} last_good_time_s", last_good_time_s, lo=0.0, optional=True)
         with self._tx() as c:
             current = self._status(c, run_id)
-            if current != "running" and not (current == "queued" and status == "cancelled"):
+            if current != RunStatus.RUNNING and not (current == RunStatus.QUEUED and status == RunStatus.CANCELLED):
                 raise ConflictError(f"run {run_id} is {current}; it cannot become {status}")
             c.execute(
                 "UPDATE runs SET status = ?, summary = ?, error = ?, last_good_time_s = ?, finished_at = ?,"
                 " progress = CASE WHEN ? = 'completed' THEN 1.0 ELSE progress END,"
                 " eta_s = CASE WHEN ? = 'completed' THEN 0.0 ELSE NULL END WHERE id = ?",
-                (status, summary_json, error, last_good, _now(), status, status, run_id),
+                (status.value, summary_json, error, last_good, _now(), status.value, status.value, run_id),
             )
         self._run_meta(run_id)
         return self.get_run(run_id)

@@ -37,6 +37,7 @@ from seasnake.errors import SeasnakeError
 from seasnake.mission.resolve import MissionRefError
 from seasnake.mission.spec import MissionError, cut
 from seasnake.mission.store import MAX_TERRAIN_BYTES, ConflictError, NotFoundError, Store, TooLargeError
+from seasnake.paths import FRONTEND_DIR, MISSIONS_DIR, REPO_DIR, TERRAIN_DIR
 from seasnake.server.origins import OriginGuard, OriginPolicy
 from seasnake.server.robots import RobotService
 from seasnake.server.routers import health, missions, robots, runs, terrains
@@ -46,8 +47,6 @@ from seasnake.world.terrain import TerrainError
 
 log = logging.getLogger("seasnake.server")
 
-REPO_DIR = Path(__file__).resolve().parents[3]
-FRONTEND_DIR = REPO_DIR / "frontend"
 MAX_MISSION_BYTES = 1 * 2**20
 UPLOAD_PATH = "/api/terrains"
 _MULTIPART_OVERHEAD = 64 * 1024  # form fields and part headers besides the file itself
@@ -294,8 +293,8 @@ def create_app(
             if store.interrupted_at_open:
                 log.warning("runs %s were in progress when seasnake last stopped; marked interrupted",
                             ", ".join(store.interrupted_at_open))
-            if seed and (REPO_DIR / "terrain").is_dir() and (REPO_DIR / "missions").is_dir():
-                done = store.seed_examples(REPO_DIR / "terrain", REPO_DIR / "missions")
+            if seed and TERRAIN_DIR.is_dir() and MISSIONS_DIR.is_dir():
+                done = store.seed_examples(TERRAIN_DIR, MISSIONS_DIR)
                 if done["terrains"] or done["missions"]:
                     log.info("seeded %s with %d example terrains and %d missions", data_dir,
                              len(done["terrains"]), len(done["missions"]))

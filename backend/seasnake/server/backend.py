@@ -11,6 +11,7 @@ import numpy as np
 
 from seasnake.mission.resolve import StoreResolver
 from seasnake.mission.spec import parse_mission
+from seasnake.mission.status import RunStatus
 from seasnake.mission.store import Store
 from seasnake.server.routers.runs import load_recording
 from seasnake.server.viewer import Playback, RunProgress
@@ -44,7 +45,7 @@ class StoreBackend:
     def list_runs(self) -> list[tuple[str, str]]:
         out = []
         for r in self.store.list_runs():
-            if r["status"] in ("queued", "running") or "recording.npz" not in self.store.run_files(r["id"]):
+            if r["status"].active or "recording.npz" not in self.store.run_files(r["id"]):
                 continue
             out.append((r["id"], f"{r['mission_name']} - {r['status']} ({r['id']})"))
         return out
@@ -77,10 +78,8 @@ class StoreBackend:
         r = self.store.get_run(run_id)
         if r["error"]:
             msg = f"{r['status']}: {r['error']}"
-        elif r["status"] == "running":
+        elif r["status"] == RunStatus.RUNNING:
             msg = f"t = {r['sim_time_s'] or 0.0:.1f} s" + (f", about {r['eta_s']:.0f} s left" if r["eta_s"] is not None else "")
         else:
-            msg = r["status"]
-        # the store's statuses are the viewer's (queued, running, completed, failed, cancelled,
-        # interrupted)
+            msg = str(r["status"])
         return RunProgress(r["status"], float(r["progress"]), msg)

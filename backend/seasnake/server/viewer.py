@@ -53,6 +53,7 @@ import viser.uplot as uplot
 from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
 from seasnake.errors import SeasnakeError
+from seasnake.mission.status import RunStatus
 from seasnake.robot.model import RobotModel
 from seasnake.server import scene as S
 from seasnake.server.origins import OriginPolicy, parse_host
@@ -64,8 +65,6 @@ log = logging.getLogger(__name__)
 SPEEDS = {"0.5x": 0.5, "1x": 1.0, "2x": 2.0, "5x": 5.0, "10x": 10.0, "20x": 20.0}
 PATTERNS = {"waypoints": "waypoints", "lawnmower area": "lawnmower", "wall region": "wall_mapping"}
 OFFSET_MODES = {"stand-off along normal": "standoff", "altitude (straight up)": "altitude"}
-RUN_SUCCEEDED = ("done", "succeeded", "completed")
-RUN_FINISHED = RUN_SUCCEEDED + ("failed", "error", "cancelled", "interrupted")
 NO_TERRAIN = "(no terrain)"
 NO_RUN = "(no runs)"
 CHOOSE_RUN = "(choose a run)"
@@ -83,21 +82,21 @@ class ViewerError(SeasnakeError, RuntimeError):
 
 @dataclass(frozen=True)
 class RunProgress:
-    """A run's state for the live progress bar: status (queued | running | done | failed |
-    cancelled; ``RUN_FINISHED`` lists the final ones, ``RUN_SUCCEEDED`` those that have a
-    recording to play), progress in [0, 1], message (reason or last event)."""
+    """A run's state for the live progress bar: the store's status (``RunStatus``), progress in
+    [0, 1], message (reason or last event)."""
 
-    status: str
+    status: RunStatus
     progress: float
     message: str = ""
 
     @property
     def finished(self) -> bool:
-        return self.status in RUN_FINISHED
+        return RunStatus(self.status).finished
 
     @property
     def succeeded(self) -> bool:
-        return self.status in RUN_SUCCEEDED
+        """Completed: a recording to play."""
+        return self.status == RunStatus.COMPLETED
 
 
 @dataclass(frozen=True, eq=False)

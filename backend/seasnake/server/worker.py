@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import ctypes
 import errno
-import json
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
@@ -67,6 +66,7 @@ from typing import Any, Callable, Literal
 
 from seasnake.errors import SeasnakeError
 from seasnake.mission.recording import plain_json
+from seasnake.mission.status import RunStatus
 from seasnake.mission.store import ConflictError, NotFoundError, Store, StoreError
 
 log = logging.getLogger("seasnake.server.worker")
@@ -86,11 +86,10 @@ as on a full disk (``os.fsync`` raises ENOSPC), to prove that such a run ends ``
 
 PR_SET_PDEATHSIG = 1
 
-REPO_DIR = Path(__file__).resolve().parents[3]
-
-PRELOAD = ["seasnake.server.worker", "seasnake.mission.runner", "seasnake.mission.outputs",
-           "seasnake.mission.exports", "seasnake.mission.plots"]
-"""Modules the fork server imports once (a failed import there is ignored, the child imports)."""
+PRELOAD = ["seasnake.server.child_threads", "seasnake.server.worker", "seasnake.mission.execute",
+           "seasnake.mission.outputs", "seasnake.mission.exports", "seasnake.mission.plots"]
+"""Modules the fork server imports once, in this order (a failed import there is ignored, the
+child imports): ``child_threads`` first, so numpy loads with one BLAS thread."""
 
 RUN_MEMORY_LIMIT_BYTES = 4 * 2**30
 """Address space a run child may allocate beyond what it starts with (the imported libraries'
@@ -172,7 +171,8 @@ def _send(conn, msg: dict) -> None:
 
 
 def _world_of(job: dict, spec):
-    from seasnake.mission.runner import World
+    from seasnake.mission.world import World
+    from seasnake.world.sidecar import parse_sidecar
     from seasnake.world.terrain import load_terrain_file
 
     t = job.get("terrain")
@@ -181,41 +181,8 @@ def _world_of(job: dict, spec):
     terrain = load_terrain_file(
         t["path"], t["filename"], up=t["up"], scale=t["scale"], max_triangles=t["max_triangles"]
     )
-    return World(terrain, t["sidecar"], t["label"])
-
-
-def _write_outputs(result, out_dir: Path, robot, world, spec, plots: bool,
-                   check: Callable[[str], None] = lambda stage: None) -> tuple[list[str], str | None]:
-    """The run's files. ``mission.outputs.write_run_outputs`` when it exists (recording.npz,
-    summary.json, csv, mcap, plots); recording.npz and summary.json are always there (written
-    here if the full set failed) unless they cannot be written either. ``check(stage)`` is
-    called between files (it raises _RunGone to stop). Returns (file names, error of the
-    full set or None)."""
-    from seasnake.mission.recording import write_atomic
-
-    err = None
-    try:
-        from seasnake.mission.outputs import write_run_outputs
-    except ImportError:
-        write_run_outputs = None
-    if write_run_outputs is not None:
-        try:
-            mesh = world.terrain.mesh if world.terrain is not None else None
-            write_run_outputs(result, out_dir, robot=robot, terrain_mesh=mesh, spec=spec, plots=plots, progress=check)
-        except Exception as exc:  # keep the recording even if an export or a plot fails
-            err = f"outputs: {_write_error(exc)}"
-    try:
-        if not (out_dir / "recording.npz").is_file():
-            check("recording")
-            result.recording.save_npz(out_dir / "recording.npz")
-        if not (out_dir / "summary.json").is_file():
-            check("summary")
-            summary = {**result.summary, "status": result.status, "reason": result.reason}
-            write_atomic(out_dir / "summary.json", json.dumps(plain_json(summary), indent=1).encode())
-    except OSError as exc:
-        err = err or f"outputs: {_write_error(exc)}"
-    names = sorted(p.name for p in out_dir.iterdir() if p.is_file() and not p.name.startswith("."))
-    return names, err
+    side = t["sidecar"]
+    return World(terrain, None if side is None else parse_sidecar(side, t["filename"]), t["label"])
 
 
 class _RunGone(BaseException):
@@ -290,20 +257,9 @@ def _why_not_write(job: dict, conn) -> str | None:
         return None  # cannot tell: the server refuses a late result anyway
     if row is None:
         return "the run was deleted"
-    if row[0] != "running":
+    if row[0] != RunStatus.RUNNING:
         return f"the run is {row[0]}"
     return None
-
-
-def _write_error(exc: BaseException) -> str:
-    """An output write error without server paths: 'No space left on device (ENOSPC) writing
-    recording.npz'."""
-    if isinstance(exc, OSError):
-        code = errno.errorcode.get(exc.errno, str(exc.errno)) if exc.errno is not None else None
-        what = exc.strerror or str(exc) or type(exc).__name__
-        name = Path(str(exc.filename)).name if exc.filename else None
-        return what + (f" ({code})" if code else "") + (f" writing {name}" if name else "")
-    return f"{type(exc).__name__}: {exc}"
 
 
 def child_main(job: dict, conn, cancel) -> None:
@@ -316,9 +272,12 @@ def child_main(job: dict, conn, cancel) -> None:
     _die_with_server(conn, done, bool(job.get("death_signal", True)))
     _inject_test_fault()
     try:
+        from seasnake.server.child_threads import pin_threads
+
+        pin_threads()
         limit_memory(job.get("memory_limit_bytes"))
+        from seasnake.mission.execute import execute_run
         from seasnake.mission.resolve import bundled_model
-        from seasnake.mission.runner import run_mission
         from seasnake.mission.spec import MissionSpec
 
         spec = MissionSpec.model_validate_json(job["spec"])
@@ -332,46 +291,35 @@ def child_main(job: dict, conn, cancel) -> None:
                              "eta_s": None if p.eta_s is None else float(p.eta_s),
                              "segment": int(p.segment), "n_segments": int(p.n_segments)})
 
-        try:
-            robot = bundled_model(spec)
-            world = _world_of(job, spec)
-            result = run_mission(spec, world=world, robot=robot, progress=progress, cancel=cancel.is_set)
-        except SeasnakeError as exc:  # planning (GuidanceError, MissionRunError, TerrainError)
-            _send(conn, {"type": "result", "status": "failed", "reason": f"planning: {exc}",
-                         "last_good_time_s": None, "summary": None, "files": []})
-            return
-
         def check(stage: str) -> None:
             why = _why_not_write(job, conn)
             if why is not None:
                 raise _RunGone(why)
 
         try:
-            check("start")
-            files, out_err = _write_outputs(result, out_dir, robot, world, spec, bool(job.get("plots", True)), check)
-        except _RunGone as gone:
-            _send(conn, {"type": "result", "status": "failed", "reason": f"outputs not written: {gone}",
+            robot = bundled_model(spec)
+            world = _world_of(job, spec)
+            run = execute_run(spec, world, out_dir, robot=robot, progress=progress, cancel=cancel.is_set,
+                              plots=bool(job.get("plots", True)), check=check)
+        except SeasnakeError as exc:  # planning (GuidanceError, MissionRunError, TerrainError)
+            _send(conn, {"type": "result", "status": str(RunStatus.FAILED), "reason": f"planning: {exc}",
                          "last_good_time_s": None, "summary": None, "files": []})
             return
-        summary = dict(result.summary)
-        status, reason = result.status, result.reason
-        if status == "cancelled" and not reason:
-            reason = "cancelled"
-        if out_err is not None:  # a run whose outputs are not all there did not complete
-            summary["outputs_error"] = out_err
-            reason = out_err if status == "completed" else f"{reason or status}; {out_err}"
-            status = "failed"
-        _send(conn, {"type": "result", "status": status, "reason": reason,
-                     "last_good_time_s": float(result.last_good_time_s), "summary": plain_json(summary),
-                     "files": files})
+        except _RunGone as gone:
+            _send(conn, {"type": "result", "status": str(RunStatus.FAILED), "reason": f"outputs not written: {gone}",
+                         "last_good_time_s": None, "summary": None, "files": []})
+            return
+        _send(conn, {"type": "result", "status": str(run.status), "reason": run.reason,
+                     "last_good_time_s": float(run.result.last_good_time_s), "summary": plain_json(run.summary),
+                     "files": list(run.files)})
     except MemoryError:  # past limit_memory: the arrays are freed as the stack unwinds
         extra = job.get("memory_limit_bytes")
         limit = f"the {_size(extra)} a run may allocate (${MEMORY_LIMIT_ENV})" if extra else "the memory there is"
-        _send(conn, {"type": "result", "status": "failed", "reason": f"out of memory: the run needed more than {limit}",
+        _send(conn, {"type": "result", "status": str(RunStatus.FAILED), "reason": f"out of memory: the run needed more than {limit}",
                      "last_good_time_s": None, "summary": None, "files": []})
     except BaseException as exc:  # anything else: the run fails with the reason, never silently
         tb = traceback.format_exc(limit=6)
-        _send(conn, {"type": "result", "status": "failed", "reason": f"{type(exc).__name__}: {exc}",
+        _send(conn, {"type": "result", "status": str(RunStatus.FAILED), "reason": f"{type(exc).__name__}: {exc}",
                      "last_good_time_s": None, "summary": None, "files": [], "traceback": tb})
     finally:
         done.set()  # the watchdog must not take the pipe's closing for the server's death
@@ -662,7 +610,7 @@ class RunWorker:
                 continue  # deleted or cancelled while queued
             except Exception as exc:
                 log.exception("run %s: could not start", run_id)
-                self._finish(run_id, "failed", error=f"could not start the run: {type(exc).__name__}: {exc}")
+                self._finish(run_id, RunStatus.FAILED, error=f"could not start the run: {type(exc).__name__}: {exc}")
 
     def _job(self, run: dict) -> dict:
         from seasnake.mission.resolve import StoreResolver
@@ -688,7 +636,7 @@ class RunWorker:
 
     def _launch(self, run_id: str) -> None:
         run = self.store.get_run(run_id)
-        if run["status"] != "queued":
+        if run["status"] != RunStatus.QUEUED:
             raise ConflictError(f"run {run_id} is {run['status']}")
         job = self._job(run)
         job["memory_limit_bytes"] = self.memory_limit_bytes
@@ -745,9 +693,9 @@ class RunWorker:
             self._active.pop(a.run_id, None)
         r = a.result
         if r is not None:
-            status = r["status"]
+            status = RunStatus(r["status"])
             error = r["reason"]
-            if status == "completed":
+            if status == RunStatus.COMPLETED:
                 error = None
             elif not error:
                 error = status
@@ -755,7 +703,7 @@ class RunWorker:
                          last_good_time_s=r.get("last_good_time_s"))
         elif a.cancel_at is not None:
             how = "killed" if a.killed else "terminated" if a.term_at is not None else "stopped"
-            self._finish(a.run_id, "cancelled",
+            self._finish(a.run_id, RunStatus.CANCELLED,
                          error=f"cancelled (the worker process was {how}"
                                + (f" {self.cancel_grace_s:g} s after the cancel" if a.term_at is not None else "") + ")",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
@@ -765,7 +713,7 @@ class RunWorker:
             if code is not None and code < 0 and self.memory_limit_bytes is not None:
                 hint = (f" (killed by signal {-code}; a run may allocate {_size(self.memory_limit_bytes)}, and a native "
                         "library that cannot get memory may end this way)")
-            self._finish(a.run_id, "failed",
+            self._finish(a.run_id, RunStatus.FAILED,
                          error=f"the worker process exited with code {code} before reporting a result{hint}",
                          last_good_time_s=a.last_progress.get("sim_time_s"))
         self._release(a)
@@ -780,7 +728,7 @@ class RunWorker:
         except ValueError:
             pass  # still running (close after terminate failed); leave it to the OS
 
-    def _finish(self, run_id: str, status: str, **kw) -> None:
+    def _finish(self, run_id: str, status: RunStatus, **kw) -> None:
         try:
             self.store.finish_run(run_id, status, **kw)
         except (ConflictError, NotFoundError) as exc:
@@ -789,8 +737,8 @@ class RunWorker:
         except StoreError as exc:  # e.g. a summary the store cannot keep: finish without it
             log.error("run %s: %s; finishing without the summary", run_id, exc)
             kw.pop("summary", None)
-            if status == "completed":
-                status, kw["error"] = "failed", f"the summary could not be stored: {exc}"
+            if status == RunStatus.COMPLETED:
+                status, kw["error"] = RunStatus.FAILED, f"the summary could not be stored: {exc}"
             self.store.finish_run(run_id, status, **kw)
         if self.on_finish is not None:
             try:

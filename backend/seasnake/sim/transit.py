@@ -17,6 +17,13 @@ from seasnake.world.collision import TerrainCollider
 from seasnake.world.planning import TransitPath, plan_transit
 
 
+TRANSIT_LOS = LOSParams(lookahead_m=3.0, cruise_speed_m_s=0.3, sigma_per_s=0.05, acceptance_radius_m=1.5)
+"""LOS guidance of a transit (the mission runner replaces the cruise speed by the segment's)."""
+
+WAYPOINT_SPACING_M = 2.0
+"""Arc length between the planned points kept as LOS waypoints, m."""
+
+
 @dataclass(frozen=True)
 class TransitRun:
     plan: TransitPath
@@ -51,8 +58,8 @@ def run_transit(
     bounds_max: np.ndarray,
     *,
     margin_m: float = 1.0,
-    los: LOSParams = LOSParams(lookahead_m=3.0, cruise_speed_m_s=0.3, sigma_per_s=0.05, acceptance_radius_m=1.5),
-    waypoint_spacing_m: float = 2.0,
+    los: LOSParams = TRANSIT_LOS,
+    waypoint_spacing_m: float = WAYPOINT_SPACING_M,
     seed: int = 0,
     time_limit_s: float = 5.0,
     max_duration_s: float = 600.0,

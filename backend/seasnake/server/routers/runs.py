@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict
 
 from seasnake.mission.recording import Recording
 from seasnake.mission.resolve import StoreResolver
+from seasnake.mission.status import RunStatus
 from seasnake.mission.store import Store
 from seasnake.server.routers.deps import api_error, get_store, get_worker, notify_viewer
 from seasnake.server.worker import RunWorker
@@ -42,7 +43,7 @@ class RunOut(BaseModel):
     mission_id: str | None
     mission_name: str
     terrain: str | None
-    status: str
+    status: RunStatus
     progress: float
     sim_time_s: float | None
     eta_s: float | None
@@ -178,9 +179,9 @@ def run_recording(
 ):
     r = store.get_run(run_id)
     if "recording.npz" not in store.run_files(run_id):
-        raise api_error(409 if r["status"] in ("queued", "running") else 404,
+        raise api_error(409 if r["status"].active else 404,
                         f"run {run_id} is {r['status']} and has no recording"
-                        + (" yet (it is written when the run ends)" if r["status"] in ("queued", "running") else ""),
+                        + (" yet (it is written when the run ends)" if r["status"].active else ""),
                         [("recording.npz", "missing", r["status"])])
     cols = PLAYBACK_COLUMNS if columns is None else tuple(c.strip() for c in columns.split(",") if c.strip())
     rec = load_recording(store.run_file(run_id, "recording.npz"))
