@@ -15,8 +15,8 @@ import pytest
 
 from seasnake.world.coverage import CameraModel
 from seasnake.world.terrain import load_terrain_file
+from seasnake.paths import TERRAIN_DIR
 from seasnake.sim.pipeline import (
-    TERRAIN_DIR,
     UTurnReference,
     _horizontal_offsets,
     camera_geometry,

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -31,7 +30,6 @@ from seasnake.guidance.patterns import pipeline_from_sidecar, pipeline_track
 from seasnake.robot.model import RobotModel
 from seasnake.sim.inspection import InspectionRun
 
-TERRAIN_DIR = Path(__file__).resolve().parents[3] / "terrain"
 DOWN = np.array([0.0, 0.0, 1.0])
 
 

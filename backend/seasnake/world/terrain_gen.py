@@ -491,8 +491,10 @@ def write_examples(out_dir: str | Path) -> dict[str, Path]:
 
 
 def default_out_dir() -> Path:
-    """``terrain/`` at the repository root (this file is backend/seasnake/world/...)."""
-    return Path(__file__).resolve().parents[3] / "terrain"
+    """The bundled ``terrain/`` folder (``seasnake.paths``)."""
+    from seasnake.paths import TERRAIN_DIR
+
+    return TERRAIN_DIR
 
 
 def main(argv: list[str] | None = None) -> int:
