@@ -18,6 +18,7 @@ import trimesh
 
 from seasnake.mission import store as store_mod
 from seasnake.mission.spec import MissionError, MissionSpec, load_mission, parse_mission
+from seasnake.mission.status import RunStatus
 from seasnake.mission.store import (
     MIGRATIONS,
     SCHEMA_VERSION,
@@ -457,10 +458,14 @@ def test_run_status_transitions(st):
         st.finish_run(r, "failed")
     with pytest.raises(StoreError, match="finish status"):
         st.finish_run(r, "interrupted")
+    for synonym in ("done", "succeeded", "error"):  # only the strings the store writes
+        with pytest.raises(StoreError, match=r"finish status must be one of \('completed', 'failed', 'cancelled'\)"):
+            st.finish_run(r, synonym)
     with pytest.raises(StoreError, match="last_good_time_s"):
         st.finish_run(r, "failed", error="x", last_good_time_s=float("nan"))
     f = st.finish_run(r, "failed", error="NaN in the joint rates", last_good_time_s=1.8)
     assert (f["status"], f["progress"], f["last_good_time_s"]) == ("failed", 0.4, 1.8)
+    assert f["status"] is RunStatus.FAILED and not f["status"].active
     with pytest.raises(ConflictError, match="failed"):
         st.finish_run(r, "cancelled")
     with pytest.raises(NotFoundError, match="no run with id 'nope'"):
