@@ -117,26 +117,9 @@ class WallPlan:
     speed_m_s: float
 
 
-@dataclass(frozen=True)
-class FirstPass:
-    """The first pass of a UTurnReference only (``two_passes: false``): held at the far end."""
-
-    ref: Any
-
-    @property
-    def duration_s(self) -> float:
-        return self.ref.pass_s
-
-    def at(self, t):
-        return self.ref.at(min(t, self.ref.pass_s))
-
-    def attitude(self, t):
-        return self.ref.attitude(min(t, self.ref.pass_s - 1e-9))
-
-
 @dataclass(frozen=True, eq=False)
 class PipelinePlan:
-    """ref: the control link's reference (a UTurnReference, or its FirstPass); shape: (n_joints,)
+    """ref: the control link's reference (a UTurnReference, or its first pass); shape: (n_joints,)
     rad; centre: (K, 3) NED m pipe axis; target: (F,) upper-half tube face indices."""
 
     ref: Any
@@ -334,7 +317,7 @@ def _plan_pipeline(a: _Ask):
     track = pipeline_track(centre, seg.height_above_top_m, diameter, step_m=0.5, segment=a.name, camera=camera_model())
     ref = UTurnReference(track, seg.speed_m_s)
     if not seg.two_passes:
-        ref = FirstPass(ref)
+        ref = ref.first_pass()
     plan = PipelinePlan(ref, shape, centre, upper_half_faces(world.mesh, side.as_dict()))
     return ref.duration_s, track, plan, _pose_at_end(ref.at(ref.duration_s)[0])
 

@@ -1,0 +1,42 @@
+"""Planning: typed plans per segment kind, with what each flight needs computed up front."""
+
+import pytest
+
+from seasnake.mission.plan import PipelinePlan, WaypointsPlan, plan_mission
+from seasnake.mission.spec import load_mission
+from seasnake.mission.world import resolve_terrain
+from seasnake.paths import MISSIONS_DIR, REPO_DIR
+from seasnake.sim.pipeline import UTurnFirstPass, UTurnReference
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    spec = load_mission(MISSIONS_DIR / "pipeline_inspection.yaml")
+    return spec, resolve_terrain(spec, REPO_DIR)
+
+
+def test_a_one_pass_pipeline_plans_the_first_pass_only(robot, pipeline):
+    spec, world = pipeline
+    two = plan_mission(spec, world, robot).segments[0]
+    seg = spec.segments[0].model_copy(update={"two_passes": False})
+    one = plan_mission(spec.model_copy(update={"segments": [seg]}), world, robot).segments[0]
+    assert isinstance(two.plan, PipelinePlan) and isinstance(two.plan.ref, UTurnReference)
+    assert isinstance(one.plan.ref, UTurnFirstPass)
+    assert one.duration_s == pytest.approx(two.plan.ref.pass_s) and two.duration_s == pytest.approx(two.plan.ref.duration_s)
+    assert len(one.plan.target) == len(two.plan.target) > 0  # the upper half of the tube
+    # the pipe end where the pass stops (one pass) or its start again (two)
+    assert one.end_pose[:3] == pytest.approx(one.plan.ref.at(one.duration_s)[0])
+    assert two.end_pose[:3] == pytest.approx(two.plan.ref.at(0.0)[0])
+
+
+def test_a_waypoints_plan_holds_its_checked_path_and_budget(robot):
+    from seasnake.mission.spec import parse_mission
+    from seasnake.mission.world import World
+
+    spec = parse_mission({"version": 1, "segments": [
+        {"type": "waypoints", "points_ned_m": [[0, 0, 10], [30, 0, 10], [30, 40, 10]], "speed_m_s": 0.5}]})
+    ps = plan_mission(spec, World(), robot).segments[0]
+    assert isinstance(ps.plan, WaypointsPlan)
+    assert ps.duration_s == pytest.approx(70.0 / 0.5)
+    assert ps.plan.budget_s == pytest.approx(3.0 * 70.0 / 0.5 + 60.0)
+    assert ps.end_pose.tolist() == pytest.approx([30, 40, 10, 1.5707963, 0.0])  # heading along the last leg
