@@ -7,9 +7,10 @@ Design::
     API thread      RunWorker.cancel(run_id)      store.request_cancel + CancelFlag.set
     supervisor      one thread: starts queued runs (at most ``max_workers`` at a time), waits on
     thread          the children's pipes and sentinels, writes progress and results to the store
-    child process   run_mission(spec) -> writes the run's files (atomic) into store.run_dir(id)
-                    -> sends {"type": "result", ...}; polls the cancel flag; never opens the
-                    Store (its flock allows one Store per data directory)
+    child process   mission.execute.execute_run (the run and its files, as ``seasnake run``;
+                    atomic writes into store.run_dir(id)) -> sends {"type": "result", ...};
+                    polls the cancel flag; one BLAS thread (``child_threads``); never opens
+                    the Store (its flock allows one Store per data directory)
 
 Messages from a child (over a one-way ``multiprocessing.Pipe``): ``progress`` (fraction,
 sim_time_s, eta_s; at most every ``PROGRESS_PERIOD_S`` of wall time) and one ``result``
