@@ -116,6 +116,12 @@ def test_guard_cancel_and_divergence_stop_with_the_guards_messages(robot, plant)
     tr = simulate(plant, ctrl, 2.0, state0=state0, guard=guard)
     assert len(tr.t) == 0 and tr.stop_reason == guard.check(state0)
     assert tr.stop_reason.startswith("diverged: |v| = 0 m/s, max rate = 25 rad/s")
+    # a step that overflows (no guard): the row before it is kept, worded as guarded_step does
+    zeta = np.zeros(robot.nv)
+    zeta[0] = 1e150
+    tr = simulate(plant, ctrl, 2.0, state0=plant.initial_state(robot.configuration(), zeta))
+    assert len(tr.t) == 1 and tr.stop_reason == "diverged: non-finite state: integration diverged at t = 0.020 s"
+    assert tr.final_state.t == 0.0 and tr.final_state.zeta[0] == 1e150  # the state it could not leave
 
 
 def test_the_controller_reads_the_estimate_not_the_plant(robot, plant):
@@ -151,6 +157,8 @@ def test_buffers_grow_past_their_first_capacity(robot, plant):
     assert len(tr.t) == 4501 and tr.q.shape == (4501, robot.nq)
     np.testing.assert_allclose(np.diff(tr.t), plant.dt, atol=1e-9)
     assert np.all(np.isfinite(tr.q)) and np.abs(tr.q[:, :3]).max() < 0.5  # at rest, held
+    np.testing.assert_array_equal(tr.final_state.q, tr.q[-1])
+    assert tr.final_state.t == pytest.approx(90.0)
 
 
 def test_shape_schedule_as_a_compiled_table_equals_a_python_callable(robot, plant):
@@ -191,7 +199,7 @@ def test_station_law_equals_the_python_pose_pid(robot, plant):
             M6, ff, B6 = plant.control_terms(q, np.zeros(6))
             tau, pst = pose_pid(pg, pst, e, X_HF.inverse().action @ zeta[:6], np.zeros(6), 0.02, M6 @ X_HF.action, ff, error_limit=(0.5, 0.3))
             nu_cmd, tau_c, B, row = np.empty(6), np.empty(6), np.empty_like(B6), np.empty(3)
-            station_law(ctrl.params, x, q, zeta, np.zeros(3), 0.0, 0.02, plant._args, nu_cmd, tau_c, B, row)
+            station_law(ctrl.params, x, q, zeta, np.zeros(3), 0.0, 0.02, plant._chain, plant.kernel_work(), nu_cmd, tau_c, B, row)
             np.testing.assert_allclose(tau_c, tau, rtol=1e-10, atol=1e-9)
             np.testing.assert_allclose(row, X_WF.translation, atol=1e-12)
             np.testing.assert_allclose(x, pst.integral, atol=1e-12)

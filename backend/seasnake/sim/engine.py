@@ -133,7 +133,8 @@ class Trace:
     monitors: dict[str, MonitorSeries]
     stop_reason: str | None  # cancelled / diverged, None when the run went its length
     finished: bool  # the controller said so (a path's last waypoint reached)
-    final_state: State | None  # the state at the last row (None when there is none)
+    final_state: State  # where the loop ended: the last row's state (Omega included) when the
+    # run went its length, finished or failed a step; after a guard stop the refused state
 
     @property
     def p_n(self) -> np.ndarray:
@@ -168,14 +169,13 @@ def _loop(
     alloc_mode, u_min, u_max, alive, w2, jkp, jkd, jtau,
     shape_times, shapes, shape_offset,
     cur_mode, vc_const, cur, cur_dir, normals, vc_prev, vc,
-    thr, chain,
+    chain, th, ch, w,
     T, Q, Z, NUC, TAU, UC, TH, AE, TJ, COLS, status,
 ):
     """Rows i0 .. i_stop - 1 (see the module docstring); status <- [row reached, code, phase]."""
     nr = Omega.shape[0]
     nj = q.shape[0] - 7
-    ct = thr[7]
-    h = dt / nsub
+    q1, z1, O1 = np.empty_like(q), np.empty_like(zeta), np.empty_like(Omega)
     nu_cmd = np.zeros(6)
     tau_c = np.zeros(6)
     B6 = np.zeros((6, nr))
@@ -196,7 +196,7 @@ def _loop(
         ks = 0
         while ks < shape_times.shape[0] and shape_times[ks] <= tm:
             ks += 1
-        code = law_step(law_id, lp, x, qm, zm, vc_prev, t, dt, chain, nu_cmd, tau_c, B6, COLS[i])
+        code = law_step(law_id, lp, x, qm, zm, vc_prev, t, dt, chain, ch, w, nu_cmd, tau_c, B6, COLS[i])
         if code == _LAW_EVENT:
             status[1] = _LAW_EVENT
             return
@@ -208,7 +208,7 @@ def _loop(
         NUC[i] = nu_cmd
         TAU[i] = tau_c
         UC[i] = u
-        kernel._thrust(Omega, alive, ct, TH[i])
+        kernel._thrust(Omega, alive, th.ct, TH[i])
         AE[i] = err
         TJ[i] = tau_j
         if code == _FINISHED:
@@ -230,9 +230,7 @@ def _loop(
             status[1] = _DONE
             return
         status[2] = 1  # integrating: an exception now is a failed step
-        q1, z1, O1 = q, zeta, Omega
-        for _ in range(nsub):
-            q1, z1, O1 = kernel.rk4_step(q1, z1, O1, u, tau_j, vc, h, *thr, *chain)
+        kernel.plant_step_into(q, zeta, Omega, u, tau_j, vc, dt, nsub, th, ch, w, q1, z1, O1)
         status[2] = 0
         if not np.isfinite(q1.sum() + z1.sum() + O1.sum()):
             status[0] = i + 1
@@ -365,6 +363,7 @@ def simulate(
     vc_prev, vc_now = np.zeros(3), np.zeros(3)  # the current of the previous and of this step
     buf = _Buffers(plant, controller.columns, min(n, 4096))
     status = np.zeros(3, np.int64)
+    work = plant.kernel_work()
     guard_every = guard.steps(dt) if guard is not None else 0
     polled = guard is not None and guard.poll is not None
     periodic = [(m, max(1, int(round(m.period_s / dt))), "monitor") for m in monitors]
@@ -419,7 +418,7 @@ def simulate(
                 alloc_mode, tb.min_thrust_n, tb.max_thrust_n, tb.alive, w2, jg.kp, jg.kd, jg.tau_max,
                 sched.times_s, shapes, sched.offset_s,
                 cur.mode, cur.vc_const, cur.cur, cur.direction, cur.normals, vc_prev, vc_now,
-                plant._thr_args, plant._args,
+                plant._args, plant._kernel_thrusters, plant._chain, work,
                 a["t"], a["q"], a["zeta"], a["nu_cmd"], a["tau_c"], a["thrust_cmd"], a["thrust"], a["alloc_error"],
                 a["joint_torque"], buf.cols, status,
             )
@@ -443,9 +442,7 @@ def simulate(
             stop_reason = stop_reason or f"diverged: integration diverged at t = {clock[0] + dt:.3f} s"
             break
     base, cols = buf.trimmed(i)
-    final = None
-    if i > 0:
-        final = State(t0 + float(base["t"][-1]), base["q"][-1].copy(), base["zeta"][-1].copy(), Omega.copy())
+    final = state_now()
     mons = {k: MonitorSeries(np.array(t), np.array(v)) for k, (t, v) in series.items()}
     return Trace(**base, columns=cols, monitors=mons, stop_reason=stop_reason, finished=finished, final_state=final)
 

@@ -8,8 +8,9 @@ parameters and explicit state, built from the robot file.
 - ``PathController``: LOS/ILOS guidance (``guidance.los``) -> path control (``control.path``).
 - ``StationController``: the pose PID (eq. 3.13) on one link's centre frame.
 
-Every law calls ``kernel.control_terms`` at the state (M6, tau_ff at its feed-forward
-velocity, B6) and leaves allocation and the joint PD to the engine.
+Every law calls ``kernel.control_terms_into`` at the state (M6, tau_ff at its feed-forward
+velocity, B6; the workspace ``w`` then holds M(q) and the poses, which the first RK stage of
+the step reuses) and leaves allocation and the joint PD to the engine.
 
 The engine calls ``law_step(law_id, params, ...)``, which branches to the law: a law passed
 to the compiled loop as a function argument would be specialised per process and defeat
@@ -54,19 +55,9 @@ def pack(*arrays) -> tuple:
     return flat + (np.zeros(0),) * (N_PARAMS - len(flat))
 
 
-@njit(cache=True)
-def _copy_terms(q, nu_ff, chain, tau_ff_out, B6):
-    M6, tau_ff, B = kernel.control_terms(q, nu_ff, *chain)
-    for a in range(6):
-        tau_ff_out[a] = tau_ff[a]
-        for t in range(B.shape[1]):
-            B6[a, t] = B[a, t]
-    return M6
-
-
 # --- joystick ---------------------------------------------------------------------------
 @njit(cache=True)
-def joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+def joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row):
     """p = (kp, ki, kd, flags [feedforward, saturate], seg_t (S, 2) s, seg_nu (S, 6), sat)
     flat, sat (8 + n_joints,) = [segment saturated for (-2: none), segment asked for, nu_sat (6)..]
     then the joint angles it was computed at; x (13,) the speed PID's state."""
@@ -91,8 +82,8 @@ def joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row
             return 2
         for a in range(6):
             nu_cmd[a] = sat[2 + a]
-    tau_ff = np.empty(6)
-    M6 = _copy_terms(q, nu_cmd, chain, tau_ff, B6)
+    M6, tau_ff = np.empty((6, 6)), np.empty(6)
+    kernel.control_terms_into(q, nu_cmd, ch, w, M6, tau_ff, B6)
     speed_pid_nb(kp, ki, kd, x, nu_cmd, zeta[:6], dt, M6, tau_ff, flags[0] != 0.0, tau_c)
     return 0
 
@@ -136,7 +127,7 @@ class JoystickController:
 
 # --- waypoints: LOS + path control ---------------------------------------------------------
 @njit(cache=True)
-def path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+def path_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row):
     """p = (los arrays (8, ``los_arrays``), path gains (7,)) flat; x (7,) = [LOS leg, e_int, v_int;
     path control integrals (4)]; row <- [cross-track e, vertical-track e_v, along-track s, leg]."""
     lengths, pi_h, pi_v, radii, prm, gains = p[2], p[3], p[4], p[6], p[7], p[8]
@@ -149,8 +140,8 @@ def path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
     for a in range(6):
         nu_cmd[a] = 0.0
     nu_cmd[0] = out[0]
-    tau_ff = np.empty(6)
-    M6 = _copy_terms(q, nu_cmd, chain, tau_ff, B6)
+    M6, tau_ff = np.empty((6, 6)), np.empty(6)
+    kernel.control_terms_into(q, nu_cmd, ch, w, M6, tau_ff, B6)
     R = kernel._quat_xyzw_to_R(q[3], q[4], q[5], q[6])
     v_r = zeta[:3] - np.dot(R.T, v_c_prev_n)
     path_control_nb(gains, x[3:7], out[0], out[1:5], quat, zeta[:6], v_r, dt, M6, tau_ff, tau_c)
@@ -177,20 +168,22 @@ class PathController:
 
 # --- station keeping: pose PID on a link ----------------------------------------------------
 @njit(cache=True)
-def station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+def station_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row):
     """p = (kp, ki, kd (6,), limits (3,) as ``pose_pid_nb``, link [body index], R_JL (3,3),
     p_JL (3,) the link frame in its body's joint frame, p_d_n (3,), quat_d (4,) w x y z) flat;
     x (6,) the integral; row <- p_link_n (3,) NED m, the controlled link's centre."""
     kp, ki, kd, lim, link, p_JL, p_d, quat_d = p[0], p[1], p[2], p[3], p[4], p[6], p[7], p[8]
     R_JL = p[5].reshape((3, 3))
-    parent, E, r, axis = chain[0], chain[1], chain[2], chain[3]
-    Rb, pb, _, _, _ = kernel.chain_kinematics(q, zeta, parent, E, r, axis)
+    for k in range(6):
+        nu_cmd[k] = 0.0
+    M6, tau_ff = np.empty((6, 6)), np.empty(6)
+    kernel.control_terms_into(q, nu_cmd, ch, w, M6, tau_ff, B6)  # also the poses in the head frame
     b = int(link[0])
-    R0 = Rb[0]
-    R_WF = Rb[b] @ R_JL
-    p_WF = pb[b] + Rb[b] @ p_JL
-    R_HF = R0.T @ R_WF
-    p_HF = R0.T @ (p_WF - pb[0])
+    R_HF = w.R0b[b] @ R_JL
+    p_HF = w.p0b[b] + w.R0b[b] @ p_JL
+    R0 = w.Rw
+    R_WF = R0 @ R_HF
+    p_WF = q[:3] + R0 @ p_HF
     v, w = zeta[:3], zeta[3:6]
     wxp = np.array([w[1] * p_HF[2] - w[2] * p_HF[1], w[2] * p_HF[0] - w[0] * p_HF[2], w[0] * p_HF[1] - w[1] * p_HF[0]])
     nu_F = np.empty(6)
@@ -215,10 +208,6 @@ def station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
     a_H = np.empty(6)
     a_H[:3] = R_HF @ a_F[:3] + np.array([p_HF[1] * a_w[2] - p_HF[2] * a_w[1], p_HF[2] * a_w[0] - p_HF[0] * a_w[2], p_HF[0] * a_w[1] - p_HF[1] * a_w[0]])
     a_H[3:] = a_w
-    for k in range(6):
-        nu_cmd[k] = 0.0
-    tau_ff = np.empty(6)
-    M6 = _copy_terms(q, nu_cmd, chain, tau_ff, B6)
     for i in range(6):
         s = 0.0
         for k in range(6):
@@ -255,12 +244,14 @@ class StationController:
 
 
 @njit(cache=True)
-def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
-    """The law ``law_id`` (``sim.engine`` for the arguments and the return code)."""
+def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, ch, w, nu_cmd, tau_c, B6, row):
+    """The law ``law_id`` (``sim.engine`` for the arguments and the return code). chain: the
+    allocating kernel API's arrays (``Plant._args``); ch, w: ``kernel.KernelChain`` and the
+    loop's ``kernel.KernelWork`` for the allocation-free entry points."""
     if law_id == JOYSTICK:
-        return joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+        return joystick_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
     if law_id == PATH:
-        return path_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+        return path_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
     if law_id == INSPECTION:
         return inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
-    return station_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+    return station_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
