@@ -33,7 +33,7 @@ from seasnake.mission.world import World
 from seasnake.physics.simulator import DEFAULT_CONTROL_DT_S
 from seasnake.robot.model import RobotModel
 from seasnake.sim.joystick import JoystickSegment
-from seasnake.world.planning import NoPathError, TransitPath
+from seasnake.world.planning import NoPathError, PlanningRequestError, TransitPath
 
 SURVEY_HEAD_PITCH_DEG = 60.0
 """Joint 1 pitch of the seabed-survey shape: the head looks 60 deg below the level body."""
@@ -156,7 +156,7 @@ class MissionPlan:
 
 
 # --------------------------------------------------------------------------------------------
-# the planners: (spec, seg, name, robot, world, settings, previous end pose) -> PlannedSegment fields
+# the planners: _Ask -> (planned duration s, path_ned (K, 3) or None, plan, planned end pose (5,) or None)
 
 
 @dataclass(frozen=True)
@@ -274,7 +274,7 @@ def _plan_transit(a: _Ask):
             start, goal, lambda q: col.is_valid(q, seg.margin_m), bmin, bmax,
             robot=a.robot, time_limit_s=seg.time_limit_s, seed=a.seed,
         )
-    except NoPathError as exc:  # also an invalid start or goal: name the segment
+    except (NoPathError, PlanningRequestError) as exc:  # also an invalid start or goal: name the segment
         raise MissionRunError(f"{a.name}: {exc}") from exc
     wps = thin_path(planned.poses[:, :3], WAYPOINT_SPACING_M)
     if len(wps) < 2:
