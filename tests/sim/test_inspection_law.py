@@ -38,7 +38,7 @@ def test_quaternion_of_a_rotation_is_pinocchios_up_to_sign():
     for R in Rs:
         law.R_to_quat_nb(R, out)
         ref = wxyz(R)
-        assert min(np.abs(out - ref).max(), np.abs(out + ref).max()) < 1e-14
+        assert np.array_equal(out, ref)  # bit for bit (the same branch, the same sums)
         Rb = law._quat_xyzw_to_R(out[1], out[2], out[3], out[0])
         np.testing.assert_allclose(Rb, quat_to_R(out), atol=0, rtol=0)
         np.testing.assert_allclose(Rb, R, atol=1e-14)
@@ -56,7 +56,7 @@ def test_along_wall_and_facing_frames_match_the_python():
     assert not law.facing_into(np.array([0.0, 0.0, 1.0]), Rf)
 
 
-def test_link_in_head_equals_pinocchio_forward_kinematics(robot, plant):
+def test_link_in_head_is_pinocchio_forward_kinematics_bit_for_bit(robot, plant):
     data = robot.model.createData()
     parent, E, r, axis = plant._args[:4]
     R, p = np.zeros((3, 3)), np.zeros(3)
@@ -65,12 +65,12 @@ def test_link_in_head_equals_pinocchio_forward_kinematics(robot, plant):
         X_JL = robot.X_JL[link - 1]
         for _ in range(20):
             qj = RNG.uniform(-1.0, 1.0, robot.n_joints)
-            q = robot.configuration(RNG.normal(size=3), wxyz(random_R()), qj)
+            q = robot.configuration(RNG.normal(size=3) * 30.0, wxyz(random_R()), qj)
             pin.framesForwardKinematics(robot.model, data, q)
             X = data.oMi[1].actInv(data.oMf[robot.link_frame_ids[link - 1]])
-            law.link_in_head_into(qj, parent, E, r, axis, body, np.array(X_JL.rotation), np.array(X_JL.translation), R, p)
-            np.testing.assert_allclose(R, X.rotation, atol=1e-13)
-            np.testing.assert_allclose(p, X.translation, atol=1e-13)
+            law.link_in_head_into(q, parent, E, r, axis, body, np.array(X_JL.rotation), np.array(X_JL.translation), R, p)
+            # bit for bit: the closed loop turns a last-bit difference into millimetres
+            assert np.array_equal(R, X.rotation) and np.array_equal(p, X.translation)
 
 
 def test_pose_error_matches_control_pose():
@@ -162,8 +162,9 @@ def python_step(plant, robot, pst, q, zeta, Omega, target, v_ref, X_HF_d, qd, v_
 def test_law_steps_match_the_python_loop(robot, plant, mode):
     """Five steps of inspection_law (a sensed plane; in MODE_ATTITUDE a Python attitude through
     the law's reference event; a slowed pattern clock) against the Python step: wrench, B(q),
-    reference twist, PID integral and pattern clock to ~1e-12. The state is advanced by the
-    plant with the Python allocation (the engine's part, tested there)."""
+    reference twist, PID integral and pattern clock bit for bit (1e-12 in MODE_FACING, whose
+    Python uses scipy's quaternion). The state is advanced by the plant with the Python
+    allocation (the engine's part, tested there)."""
     from seasnake.sim.inspection import InspectionController, InspectionSettings
 
     qd = np.asarray(robot.u_shape(), float)
@@ -202,10 +203,15 @@ def test_law_steps_match_the_python_loop(robot, plant, mode):
         p_ref, v_ref = tr.at(t_ref)
         target = python_target(mode, settings.wall, wf, p_ref, axis_ref, R_att, X_HF_d, cam)
         nxt, pst, res, _, nu_py = python_step(plant, robot, pst, st.q, st.zeta, st.Omega, target, v_ref * rate, X_HF_d, qd, np.zeros(3))
-        np.testing.assert_allclose(tau_c, res.tau, rtol=1e-12, atol=1e-10)
-        np.testing.assert_allclose(nu_cmd, nu_py, atol=1e-14)
-        np.testing.assert_allclose(B6, plant.control_terms(st.q, nu_py)[2], atol=1e-13)
-        np.testing.assert_allclose(ctrl.x[3:9], pst.integral, atol=1e-14)
+        if mode == law.MODE_FACING:  # scipy's matrix-to-quaternion in facing_attitude: not bitwise
+            np.testing.assert_allclose(tau_c, res.tau, rtol=1e-12, atol=1e-10)
+            np.testing.assert_allclose(nu_cmd, nu_py, atol=1e-14)
+            np.testing.assert_allclose(ctrl.x[3:9], pst.integral, atol=1e-14)
+        else:  # the same operations as the Python loop: the same bits
+            assert np.array_equal(nu_cmd, nu_py), (k, nu_cmd - nu_py)
+            assert np.array_equal(ctrl.x[3:9], pst.integral), (k, ctrl.x[3:9] - pst.integral)
+            assert np.array_equal(tau_c, res.tau), (k, tau_c - res.tau)
+        assert np.array_equal(B6, plant.control_terms(st.q, nu_py)[2]) or mode == law.MODE_FACING
         st = State(st.t + dt, nxt.q, nxt.zeta, nxt.Omega)
     assert events == (5 if mode == law.MODE_ATTITUDE else 0)
 

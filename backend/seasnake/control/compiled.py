@@ -34,7 +34,7 @@ def _mat6_vec(M, a, out):
 @njit(cache=True)
 def R_to_quat_nb(R, out):
     """out (4,) <- (w, x, y, z) of a rotation matrix, Eigen's algorithm (as pin.Quaternion(R))."""
-    t = R[0, 0] + R[1, 1] + R[2, 2]
+    t = R[0, 0] + (R[1, 1] + R[2, 2])  # summed as Eigen sums a trace (bit-identical to pin.Quaternion)
     if t > 0.0:
         t = np.sqrt(t + 1.0)
         out[0] = 0.5 * t

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from seasnake.control.compiled import R_to_quat_nb, pose_pid_nb
-from seasnake.physics.kernel import _mat3_mul_into, _quat_xyzw_to_R, _rot_axis, control_terms
+from seasnake.physics.kernel import _quat_xyzw_to_R, control_terms
 
 # head-attitude modes of the target (InspectionSettings): the control link's rotation given
 # (attitude_ref), the control link along the wall, the head facing the camera axis
@@ -50,12 +50,19 @@ def _level_frame_into(x0, x1, x2, R):
 
 
 @njit(cache=True)
+def _norm3(x0, x1, x2):
+    """|x| as numpy's norm computes it (sqrt of the BLAS dot)."""
+    v = np.array([x0, x1, x2])
+    return np.sqrt(np.dot(v, v))
+
+
+@njit(cache=True)
 def along_wall_into(axis_n, R):
     """R (3,3) = sim.inspection.along_wall_rotation(axis_n): x the horizontal tangent
     (down x -axis), z down."""
     b0, b1, b2 = -axis_n[0], -axis_n[1], -axis_n[2]
     x0, x1, x2 = 0.0 * b2 - 1.0 * b1, 1.0 * b0 - 0.0 * b2, 0.0 * b1 - 0.0 * b0
-    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    nx = _norm3(x0, x1, x2)
     _level_frame_into(x0 / nx, x1 / nx, x2 / nx, R)
 
 
@@ -76,49 +83,106 @@ def facing_into(axis_n, R):
     return True
 
 
-@njit(cache=True)
-def _mul_Bt_into(A, B, out):
-    """out = A B^T (3x3)."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
-
-
-@njit(cache=True)
-def _mv3(R, x, i):
-    return R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
-
-
-@njit(cache=True)
-def _mtv3(R, x, i):
-    return R[0, i] * x[0] + R[1, i] * x[1] + R[2, i] * x[2]
-
-
 # ------------------------------------------------------------------------ kinematics
 
 
+@njit(cache=True, inline="always")
+def _sum3(a, b, c, row):
+    """a + b + c in the order Eigen's fixed-size 3x3 products add them (SSE2: rows 0 and 1 as
+    one packet, left to right; row 2 in scalar code, a + (b + c)): with it the SE3 algebra
+    below is Pinocchio's bit for bit, as the Python loop computed it."""
+    return (a + b) + c if row < 2 else a + (b + c)
+
+
 @njit(cache=True)
-def link_in_head_into(q_j, parent, E, r, axis, body, R_JL, p_JL, R_HF, p_HF):
-    """X_HF = (R_HF (3,3), p_HF (3,) m): the control link's centre frame in the head frame for
-    joint angles q_j (n_joints,) rad; ``body`` carries the link, (R_JL, p_JL) its placement in
-    that joint frame (robot.X_JL). Forward kinematics of the chain from the head (body 0)."""
+def _mm_into(A, B, out):
+    """out = A B (3x3), Eigen's summation (_sum3)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = _sum3(A[i, 0] * B[0, j], A[i, 1] * B[1, j], A[i, 2] * B[2, j], i)
+
+
+@njit(cache=True, inline="always")
+def _mv_i(A, x, i):
+    """(A x)[i] (3x3 A), Eigen's summation (_sum3)."""
+    return _sum3(A[i, 0] * x[0], A[i, 1] * x[1], A[i, 2] * x[2], i)
+
+
+@njit(cache=True)
+def head_pose_into(q, R):
+    """R (3,3) of the head from q's quaternion (x, y, z, w), Eigen's toRotationMatrix (as
+    pin.XYZQUATToSE3, bit for bit)."""
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    R[0, 0], R[0, 1], R[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    R[1, 0], R[1, 1], R[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    R[2, 0], R[2, 1], R[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+
+
+@njit(cache=True)
+def link_in_head_into(q, parent, E, r, axis, body, R_JL, p_JL, R_HF, p_HF):
+    """X_HF = (R_HF (3,3), p_HF (3,) m): the centre frame of the link carried by ``body``
+    ((R_JL, p_JL) its placement in that joint frame, robot.X_JL) in the head frame, at the
+    configuration q (nq,). Pinocchio's forward kinematics in the world and oMi[1].actInv(oMf),
+    operation for operation (the closed loop amplifies a last-bit difference to millimetres)."""
     nb = body + 1
     Rb = np.empty((nb, 3, 3))
     pb = np.empty((nb, 3))
-    Rrel = np.empty((3, 3))
+    Rl = np.zeros((3, 3))
+    Rj = np.empty((3, 3))
+    head_pose_into(q, Rb[0])
     for i in range(3):
-        for j in range(3):
-            Rb[0, i, j] = 1.0 if i == j else 0.0
-        pb[0, i] = 0.0
+        pb[0, i] = q[i]
     for k in range(1, nb):
         pa = parent[k]
-        _mat3_mul_into(E[k], _rot_axis(axis[k], q_j[k - 1]), Rrel)
-        _mat3_mul_into(Rb[pa], Rrel, Rb[k])
+        # joint motion about the joint's axis (exact entries, as Pinocchio's RX / RY / RZ)
+        a = 0 if axis[k, 0] != 0.0 else (1 if axis[k, 1] != 0.0 else 2)
+        c, sn = math.cos(q[6 + k]), math.sin(q[6 + k])
         for i in range(3):
-            pb[k, i] = pb[pa, i] + Rb[pa, i, 0] * r[k, 0] + Rb[pa, i, 1] * r[k, 1] + Rb[pa, i, 2] * r[k, 2]
-    _mat3_mul_into(Rb[body], R_JL, R_HF)
+            for j in range(3):
+                Rl[i, j] = 0.0
+        i1, i2 = (a + 1) % 3, (a + 2) % 3
+        Rl[a, a], Rl[i1, i1], Rl[i2, i2], Rl[i1, i2], Rl[i2, i1] = 1.0, c, c, -sn, sn
+        _mm_into(E[k], Rl, Rj)
+        _mm_into(Rb[pa], Rj, Rb[k])
+        for i in range(3):
+            pb[k, i] = pb[pa, i] + _mv_i(Rb[pa], r[k], i)
+    R_f = np.empty((3, 3))
+    _mm_into(Rb[body], R_JL, R_f)
+    d = np.empty(3)
     for i in range(3):
-        p_HF[i] = pb[body, i] + _mv3(Rb[body], p_JL, i)
+        d[i] = (pb[body, i] + _mv_i(Rb[body], p_JL, i)) - pb[0, i]
+    R0 = Rb[0]
+    # actInv: products with R0 transposed, which Eigen adds left to right in every row
+    for i in range(3):
+        for j in range(3):
+            R_HF[i, j] = R0[0, i] * R_f[0, j] + R0[1, i] * R_f[1, j] + R0[2, i] * R_f[2, j]
+        p_HF[i] = R0[0, i] * d[0] + R0[1, i] * d[1] + R0[2, i] * d[2]
+
+
+@njit(cache=True)
+def _se3_mul_into(Ra, pa, Rb, pb, R, p):
+    """(R, p) = (Ra, pa) (Rb, pb), as Pinocchio's SE3 product."""
+    _mm_into(Ra, Rb, R)
+    for i in range(3):
+        p[i] = pa[i] + _mv_i(Ra, pb, i)
+
+
+@njit(cache=True)
+def _action_into(R, p, A):
+    """A (6,6) = Pinocchio's SE3 action [[R, [p]x R], [0, R]]."""
+    for i in range(6):
+        for j in range(6):
+            A[i, j] = 0.0
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            A[i, j] = R[i, j]
+            A[3 + i, 3 + j] = R[i, j]
+            A[i, 3 + j] = p[i1] * R[i2, j] - p[i2] * R[i1, j]
 
 
 @njit(cache=True)
@@ -131,9 +195,10 @@ def pose_error_into(p_n, quat, p_d_n, quat_d, out):
     ey = aw * y - ax * z + ay * w + az * x
     ez = aw * z + ax * y - ay * x + az * w
     R = _quat_xyzw_to_R(x, y, z, w)
-    d0, d1, d2 = p_n[0] - p_d_n[0], p_n[1] - p_d_n[1], p_n[2] - p_d_n[2]
+    d = np.empty(3)
     for i in range(3):
-        out[i] = R[0, i] * d0 + R[1, i] * d1 + R[2, i] * d2
+        d[i] = p_n[i] - p_d_n[i]
+    out[:3] = np.dot(R.T, d)  # BLAS, as numpy's R.T @ d
     s = 2.0 if ew >= 0 else -2.0
     out[3], out[4], out[5] = s * ex, s * ey, s * ez
 
@@ -176,13 +241,14 @@ def body_track_at_into(points, cum, speed, offset_F, window_s, t, p, v, R_att):
     polyline_at_into(points, cum, speed, t - window_s, a, w)
     polyline_at_into(points, cum, speed, t + window_s, b, w)
     x0, x1 = b[0] - a[0], b[1] - a[1]
-    if math.sqrt(x0 * x0 + x1 * x1) < 1e-9:  # path ends or a vertical leg: the first leg's heading
+    if _norm3(x0, x1, 0.0) < 1e-9:  # path ends or a vertical leg: the first leg's heading
         x0, x1 = points[-1, 0] - points[0, 0], points[-1, 1] - points[0, 1]
-    nx = math.sqrt(x0 * x0 + x1 * x1)
+    nx = _norm3(x0, x1, 0.0)
     _level_frame_into(x0 / nx, x1 / nx, 0.0 / nx, R_att)
     polyline_at_into(points, cum, speed, t, p, v)
+    off = np.dot(np.ascontiguousarray(R_att), offset_F)
     for i in range(3):
-        p[i] -= _mv3(R_att, offset_F, i)
+        p[i] -= off[i]
 
 
 @njit(cache=True)
@@ -233,7 +299,7 @@ def uturn_at_into(P, cum, speed, turn_s, window_m, t_cap, t, p, v, R_att):
     else:
         j = min(max(np.searchsorted(cum, s, side="right") - 1, 0), K - 2)
         d0, d1, d2 = P[j + 1, 0] - P[j, 0], P[j + 1, 1] - P[j, 1], P[j + 1, 2] - P[j, 2]
-        nd = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        nd = _norm3(d0, d1, d2)
         sg = 1.0 if ph == 0 else -1.0
         v[0], v[1], v[2] = sg * (d0 / nd * speed), sg * (d1 / nd * speed), sg * (d2 / nd * speed)
     # attitude: x starboard of the forward tangent (chord over +-window), turned in the turn
@@ -244,10 +310,10 @@ def uturn_at_into(P, cum, speed, turn_s, window_m, t_cap, t, p, v, R_att):
     _interp_point(P, cum, s + window_m, b)
     _interp_point(P, cum, s - window_m, a)
     t0, t1 = b[0] - a[0], b[1] - a[1]
-    nt = math.sqrt(t0 * t0 + t1 * t1)
+    nt = _norm3(t0, t1, 0.0)
     t0, t1, t2 = t0 / nt, t1 / nt, 0.0 / nt
     x0, x1, x2 = 0.0 * t2 - 1.0 * t1, 1.0 * t0 - 0.0 * t2, 0.0 * t1 - 0.0 * t0
-    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    nx = _norm3(x0, x1, x2)
     x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
     if ph == 2:
         x0, x1, x2 = -x0, -x1, -x2
@@ -255,7 +321,9 @@ def uturn_at_into(P, cum, speed, turn_s, window_m, t_cap, t, p, v, R_att):
         u = min(1.0, max(0.0, (ta - T) / turn_s))
         ang = -math.pi * (u * u * (3.0 - 2.0 * u))
         c, sn = math.cos(ang), math.sin(ang)
-        x0, x1, x2 = c * x0 - sn * x1 + 0.0 * x2, sn * x0 + c * x1 + 0.0 * x2, 0.0 * x0 + 0.0 * x1 + 1.0 * x2
+        Rz = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+        xr = np.dot(Rz, np.array([x0, x1, x2]))  # BLAS, as numpy's Rz @ x
+        x0, x1, x2 = xr[0], xr[1], xr[2]
     _level_frame_into(x0, x1, x2, R_att)
 
 
@@ -277,11 +345,12 @@ def head_target_into(
     """The desired head pose (p_WH_d (3,) m, quat_d (4,) wxyz) of sim.inspection's head_target
     for the reference point p_ref (3,), the reference camera axis axis_ref (3,) and, in
     MODE_ATTITUDE, the control link's rotation R_att (3,3). False: a vertical camera axis in
-    MODE_FACING (no upright head attitude)."""
+    MODE_FACING (no upright head attitude). Products through BLAS where the Python used
+    numpy's @, so that the results are the same to the last bit."""
     p_cam = np.empty(3)
     axis = np.empty(3)
     if wall_valid:
-        dist = n_wall[0] * p_ref[0] + n_wall[1] * p_ref[1] + n_wall[2] * p_ref[2] - wall_offset - standoff
+        dist = np.dot(n_wall, p_ref) - wall_offset - standoff
         for i in range(3):
             p_cam[i] = p_ref[i] - dist * n_wall[i]
             axis[i] = -n_wall[i]
@@ -289,20 +358,22 @@ def head_target_into(
         for i in range(3):
             p_cam[i] = p_ref[i]
             axis[i] = axis_ref[i]
-    R_WF = np.empty((3, 3))
-    R_WH = np.empty((3, 3))
+    R_HF_d_T = np.ascontiguousarray(R_HF_d.T)
     if mode == MODE_ATTITUDE:
-        _mul_Bt_into(R_att, R_HF_d, R_WH)
+        R_WH = np.dot(np.ascontiguousarray(R_att), R_HF_d_T)
     elif mode == MODE_ALONG_WALL:
+        R_WF = np.empty((3, 3))
         along_wall_into(axis, R_WF)
-        _mul_Bt_into(R_WF, R_HF_d, R_WH)
-    elif not facing_into(axis, R_WH):
-        return False
+        R_WH = np.dot(R_WF, R_HF_d_T)
+    else:
+        R_WH = np.empty((3, 3))
+        if not facing_into(axis, R_WH):
+            return False
     R_to_quat_nb(R_WH, quat_d)
-    R_WH = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
-    off = p_HF_d if track_link else cam_offset
+    R_Hd = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
+    off = np.dot(R_Hd, p_HF_d if track_link else cam_offset)
     for i in range(3):
-        p_WH_d[i] = p_cam[i] - _mv3(R_WH, off, i)
+        p_WH_d[i] = p_cam[i] - off[i]
     return True
 
 
@@ -317,7 +388,8 @@ def control_point(
 
     Fills e_F (6,) pose error, nu_F (6,) its twist, nu_F_d (6,) the desired twist (reference
     velocity v_ref * rate), Ad_HF (6,6) twist map control link -> head; returns (M6 (6,6),
-    tau_ff (6,) at the head's desired twist, B6 (6,r), ok)."""
+    tau_ff (6,) at the head's desired twist, B6 (6,r), ok). The SE3 algebra as Pinocchio's,
+    the matrix products as numpy's: the Python loop's results, bit for bit."""
     p_WH_d = np.empty(3)
     quat_d = np.empty(4)
     ok = head_target_into(
@@ -330,49 +402,29 @@ def control_point(
         R_HF[:, :] = R_HF_d
         p_HF[:] = p_HF_d
     else:
-        link_in_head_into(q[7:], chain[0], chain[1], chain[2], chain[3], ctrl_body, R_JL, p_JL, R_HF, p_HF)
-    # X_WH from the configuration (x, y, z, w stored), X_WH_d from the target
-    R_WH = _quat_xyzw_to_R(q[3], q[4], q[5], q[6])
+        link_in_head_into(q, chain[0], chain[1], chain[2], chain[3], ctrl_body, R_JL, p_JL, R_HF, p_HF)
+    R_WH = np.empty((3, 3))
+    head_pose_into(q, R_WH)
     R_WH_d = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
-    R_WF = np.empty((3, 3))
-    R_WF_d = np.empty((3, 3))
-    _mat3_mul_into(R_WH, R_HF, R_WF)
-    _mat3_mul_into(R_WH_d, R_HF_d, R_WF_d)
-    p_WF = np.empty(3)
-    p_WF_d = np.empty(3)
+    R_WF, R_WF_d = np.empty((3, 3)), np.empty((3, 3))
+    p_WF, p_WF_d = np.empty(3), np.empty(3)
+    _se3_mul_into(R_WH, q[:3], R_HF, p_HF, R_WF, p_WF)
+    _se3_mul_into(R_WH_d, p_WH_d, R_HF_d, p_HF_d, R_WF_d, p_WF_d)
+    # twists: nu_F = Ad_FH nu_H with X_FH = X_HF^-1 = (R^T, -R^T p)
+    R_FH = np.ascontiguousarray(R_HF.T)
+    p_FH = np.empty(3)
     for i in range(3):
-        p_WF[i] = q[i] + _mv3(R_WH, p_HF, i)
-        p_WF_d[i] = p_WH_d[i] + _mv3(R_WH_d, p_HF_d, i)
-    # twists: nu_F = Ad_FH nu_H, Ad_HF = [[R, [p]x R], [0, R]] (Pinocchio's action matrix)
-    v0, v1, v2, w0, w1, w2 = zeta[0], zeta[1], zeta[2], zeta[3], zeta[4], zeta[5]
-    a0 = v0 + w1 * p_HF[2] - w2 * p_HF[1]
-    a1 = v1 + w2 * p_HF[0] - w0 * p_HF[2]
-    a2 = v2 + w0 * p_HF[1] - w1 * p_HF[0]
+        p_FH[i] = -(R_HF[0, i] * p_HF[0] + R_HF[1, i] * p_HF[1] + R_HF[2, i] * p_HF[2])
+    Ad_FH = np.empty((6, 6))
+    _action_into(R_FH, p_FH, Ad_FH)
+    nu_F[:] = np.dot(Ad_FH, zeta[:6].copy())
+    _action_into(R_HF, p_HF, Ad_HF)
     v_d = np.empty(3)
     for i in range(3):
         v_d[i] = v_ref[i] * rate
-    for i in range(3):
-        nu_F[i] = R_HF[0, i] * a0 + R_HF[1, i] * a1 + R_HF[2, i] * a2
-        nu_F[3 + i] = R_HF[0, i] * w0 + R_HF[1, i] * w1 + R_HF[2, i] * w2
-        nu_F_d[i] = _mtv3(R_WF_d, v_d, i)
-        nu_F_d[3 + i] = 0.0
-    for i in range(6):
-        for j in range(6):
-            Ad_HF[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            Ad_HF[i, j] = R_HF[i, j]
-            Ad_HF[3 + i, 3 + j] = R_HF[i, j]
-            # [p]x R: row i of p x (column j of R)
-            i1, i2 = (i + 1) % 3, (i + 2) % 3
-            Ad_HF[i, 3 + j] = p_HF[i1] * R_HF[i2, j] - p_HF[i2] * R_HF[i1, j]
-    nu_H_d = np.empty(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += Ad_HF[i, j] * nu_F_d[j]
-        nu_H_d[i] = s
-    M6, tau_ff, B6 = control_terms(q, nu_H_d, *chain)
+    nu_F_d[:3] = np.dot(np.ascontiguousarray(R_WF_d.T), v_d)
+    nu_F_d[3:] = 0.0
+    M6, tau_ff, B6 = control_terms(q, np.dot(Ad_HF, nu_F_d), *chain)
     quat_F = np.empty(4)
     quat_F_d = np.empty(4)
     R_to_quat_nb(R_WF, quat_F)
@@ -385,16 +437,20 @@ def control_point(
 def governor_terms(q, B6, nu_F_d, Ad_HF, rate, chain):
     """tau_ff (6,) at the nominal (un-slowed) desired twist Ad_HF nu_F_d / rate: what the
     governor compares with the attainable wrench of B6."""
-    nominal = np.empty(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += Ad_HF[i, j] * (nu_F_d[j] / rate)
-        nominal[i] = s
-    _, ff_nom, _ = control_terms(q, nominal, *chain)
+    _, ff_nom, _ = control_terms(q, np.dot(Ad_HF, nu_F_d / rate), *chain)
     return ff_nom
 
 
+@njit(cache=True)
+def cap_error(e, lim_p, lim_r):
+    """control.pose.pose_pid's error_limit: the norms (as numpy's) of the position and the
+    attitude error capped at lim_p m and lim_r rad, in place."""
+    for lo, lim in ((0, lim_p), (3, lim_r)):
+        part = e[lo:lo + 3].copy()
+        n = np.sqrt(np.dot(part, part))
+        if n > lim:
+            for i in range(lo, lo + 3):
+                e[i] *= lim / n
 
 
 # -------------------------------------------------------------------------- the engine law
@@ -473,31 +529,18 @@ def inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, r
     if event != EVENT_NONE:
         p[P_FLAGS][F_EVENT] = event
         return 2
-    MA = np.empty((6, 6))
-    for a in range(6):
-        for b in range(6):
-            s = 0.0
-            for c in range(6):
-                s += M6[a, c] * Ad_HF[c, b]
-            MA[a, b] = s
     a_c = np.empty(6)
     integral = x[3:9]
     saved = integral.copy()
-    pose_pid_nb(pid[0:6], pid[6:12], pid[12:18], lim, integral, e_F, nu_F, nu_F_d, dt, a_c)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += MA[i, j] * a_c[j]
-        tau_c[i] = s + tau_ff[i]
+    if lim[1] > 0.0:
+        cap_error(e_F, lim[1], lim[2])
+    pose_pid_nb(pid[0:6], pid[6:12], pid[12:18], np.array([lim[0], 0.0, 0.0]), integral, e_F, nu_F, nu_F_d, dt, a_c)
+    tau_c[:] = np.dot(np.dot(M6, Ad_HF), a_c) + tau_ff
     if not np.isfinite(tau_c.sum()):
         integral[:] = saved  # nothing advanced: Python raises
         p[P_FLAGS][F_EVENT] = EVENT_NONFINITE_WRENCH
         return 2
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += Ad_HF[i, j] * nu_F_d[j]
-        nu_cmd[i] = s
+    nu_cmd[:] = np.dot(Ad_HF, nu_F_d)
     B6[:, :] = B
     row[0] = x[0]
     if x[0] >= wall[2]:
