@@ -192,7 +192,7 @@ def _fly_joystick(ctx: FlightContext, ps: PlannedSegment, plan: JoystickPlan, st
     settings = ClosedLoopSettings(ctx.shape_at(t0), current=ctx.current, seed=ctx.seed(ps.index))
     run = run_joystick(
         ctx.plant, plan.schedule, plan.duration_s, settings, state0=state, guard=ctx.guard,
-        shape_at=lambda t: ctx.shape_at(t0 + t),
+        shape_at=ctx.shape_at.shifted(t0),
     )
     return _monitor_posthoc(ctx, _series(ctx, run))
 
@@ -204,7 +204,7 @@ def _fly_path(ctx: FlightContext, ps: PlannedSegment, plan: WaypointsPlan, state
     settings = GuidedSettings(ctx.shape_at(t0), plan.los, current=ctx.current, seed=ctx.seed(ps.index))
     run = run_waypoints(
         ctx.plant, plan.path, plan.budget_s, settings, state.q, state0=state, guard=ctx.guard,
-        shape_at=lambda t: ctx.shape_at(t0 + t),
+        shape_at=ctx.shape_at.shifted(t0),
     )
     out = _series(ctx, run, cross_track=run.cross_track, vertical_track=run.vertical_track, path_ned=path_ned)
     if len(run.t) and run.stop_reason is None and not run.finished:

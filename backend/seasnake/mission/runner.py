@@ -34,6 +34,7 @@ from seasnake.physics.current import CurrentParams
 from seasnake.physics.simulator import Plant
 from seasnake.robot.model import RobotModel
 from seasnake.robot.quaternion import wxyz_from_rpy
+from seasnake.sim.engine import ShapeSchedule
 from seasnake.sim.guard import LoopGuard
 
 
@@ -72,16 +73,11 @@ def current_of(spec: MissionSpec) -> CurrentParams | None:
     )
 
 
-def shape_schedule(spec: MissionSpec, robot: RobotModel) -> Callable[[float], np.ndarray]:
-    base = shape_angles(robot, spec.body_shape)
-    changes = sorted(((c.time_s, shape_angles(robot, c.shape)) for c in spec.joint_schedule), key=lambda x: x[0])
-    times = np.array([t for t, _ in changes])
-
-    def at(t: float) -> np.ndarray:
-        k = int(np.searchsorted(times, t, side="right")) - 1
-        return base if k < 0 else changes[k][1]
-
-    return at
+def shape_schedule(spec: MissionSpec, robot: RobotModel) -> ShapeSchedule:
+    """Mission time -> (n_joints,) rad; a table the engine's compiled loop reads (a plain
+    callable would return to Python at every step)."""
+    changes = [(c.time_s, shape_angles(robot, c.shape)) for c in spec.joint_schedule]
+    return ShapeSchedule.from_changes(shape_angles(robot, spec.body_shape), changes)
 
 
 def run_mission(
