@@ -208,3 +208,17 @@ def test_station_law_equals_the_python_pose_pid(robot, plant):
 
 def _unit(v):
     return v / np.linalg.norm(v)
+
+
+def test_shape_schedule_from_changes_takes_the_last_change_at_or_before_t(robot):
+    """Unsorted changes, two at the same time (the later one in the list wins, as a stable
+    sort then searchsorted(side='right') gives), the base before the first."""
+    a, b, c = robot.straight(), robot.u_shape(), 0.5 * robot.u_shape()
+    s = ShapeSchedule.from_changes(a, [(20.0, b), (10.0, c), (20.0, a + 0.1)])
+    np.testing.assert_array_equal(s(9.999), a)
+    np.testing.assert_array_equal(s(10.0), c)
+    np.testing.assert_array_equal(s(19.0), c)
+    np.testing.assert_array_equal(s(20.0), a + 0.1)
+    np.testing.assert_array_equal(s.shifted(15.0)(5.0), a + 0.1)
+    with pytest.raises(Exception, match="desired joint angles"):
+        ShapeSchedule.from_changes(a, [(1.0, np.full_like(a, np.nan))])
