@@ -379,7 +379,8 @@ def simulate(
         # Python events at row i, before its control (once: a law event retries the row)
         at_event = False
         if polled and i % guard_every == 0 and i != skip_guard:
-            stop_reason = guard.check(state_now())
+            # a view is enough: the check only reads (copies cost as much as the check)
+            stop_reason = guard.check(State(float(clock[0]), q, zeta, Omega))
             if stop_reason is not None:
                 break
             skip_guard = i
