@@ -150,6 +150,35 @@ def test_the_controller_reads_the_estimate_not_the_plant(robot, plant):
     np.testing.assert_allclose(biased.tau_c[0], expected, rtol=1e-12, atol=1e-12)
 
 
+def test_sensors_feed_the_estimator_at_their_own_rate(robot, plant):
+    """A sensor at 0.1 s: measured every fifth row (before its control), handed to the
+    estimator by name; the estimator is asked at every row."""
+
+    class Depth:
+        name, period_s = "depth", 0.1
+
+        def measure(self, t_s, state):
+            return float(state.q[2])
+
+    class Log:
+        def __init__(self):
+            self.got, self.asked = [], 0
+
+        def update(self, t, name, value):
+            self.got.append((t, name, value))
+
+        def estimate(self, state):
+            self.asked += 1
+            return state.q, state.zeta
+
+    log = Log()
+    tr = fly(plant, robot, sensors=(Depth(),), estimator=log)
+    assert [g[1] for g in log.got] == ["depth"] * len(tr.t[::5])
+    np.testing.assert_array_equal([g[0] for g in log.got], tr.t[::5])
+    np.testing.assert_array_equal([g[2] for g in log.got], tr.q[::5, 2])
+    assert log.asked == len(tr.t)
+
+
 def test_buffers_grow_past_their_first_capacity(robot, plant):
     """4096 rows are allocated first; a longer run doubles them and trims the result."""
     ctrl = JoystickController(plant, (), saturate=False)
