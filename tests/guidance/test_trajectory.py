@@ -75,18 +75,45 @@ class Watched(np.ndarray):
         return np.asarray(self).copy(*a, **k)
 
 
+class WatchedList(list):
+    """A list that logs element reads into Watched.log (bisect reads through __getitem__) and
+    any iteration or copy as whole-list work."""
+
+    def __getitem__(self, key):
+        out = list.__getitem__(self, key)
+        Watched.log.append(("read", len(out) if isinstance(key, slice) else 1))
+        return out
+
+    def __iter__(self):
+        Watched.log.append(("whole", "iter"))
+        return list.__iter__(self)
+
+    def copy(self):
+        Watched.log.append(("whole", "copy"))
+        return list.copy(self)
+
+
 def test_reference_work_per_call_is_logarithmic_in_the_waypoint_count():
-    """At 200 000 waypoints, ``at`` (and BodyTrack's ``at`` / ``attitude``) touches the arc
-    lengths and waypoints only through one binary search and a few element reads per call, and
-    allocates nothing of the waypoints' size (an O(n) temporary would be 1.6 MB)."""
+    """At 200 000 waypoints, ``at`` (and BodyTrack's ``at`` / ``attitude``) reads the cached
+    per-waypoint data (every array and list the trajectory holds) only through a binary search
+    and a few element reads per call, at most 2 log2(n) + 8 values, and allocates nothing of the
+    waypoints' size (an O(n) temporary would be 1.6 MB)."""
     import tracemalloc
 
     rng = np.random.default_rng(1)
     n = 200_000
     P = np.cumsum(rng.normal(size=(n, 3)), axis=0)
     tr = PolylineTrajectory(P, 0.3)
-    object.__setattr__(tr, "_cum", tr._cum.view(Watched))
-    object.__setattr__(tr, "points_n", tr.points_n.view(Watched))
+    watched = 0
+    for name, value in list(vars(tr).items()):
+        if isinstance(value, np.ndarray) and len(value) >= n - 1:
+            object.__setattr__(tr, name, value.view(Watched))
+            watched += 1
+        elif isinstance(value, list):
+            object.__setattr__(tr, name, WatchedList(value))
+            watched += 1
+    assert watched >= 2  # at least the waypoints and the arc lengths
+    budget = 2 * np.log2(n) + 8
     track = BodyTrack(tr, np.array([2.6, 0.0, 0.5]))
     times = np.concatenate([rng.uniform(0, tr.duration_s, 200), [0.0, -1.0, tr.duration_s, tr.duration_s + 5.0]])
     calls = [tr.at, track.at, track.attitude]
@@ -103,7 +130,7 @@ def test_reference_work_per_call_is_logarithmic_in_the_waypoint_count():
                 reads = sum(size for kind, size in Watched.log if kind == "read")
                 per_at = 1 if fn is tr.at else 3  # BodyTrack calls at up to three times
                 assert set(whole) <= {"searchsorted"} and len(whole) <= per_at, (fn, t, whole)
-                assert reads <= 16 * per_at, (fn, t, reads)
+                assert reads <= budget * per_at, (fn, t, reads)
                 assert peak < 16_000, (fn, t, peak)
     finally:
         tracemalloc.stop()

@@ -3,6 +3,7 @@ inspection patterns (wall lines, pipeline track) hand to the pose controller."""
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +18,12 @@ class PolylineTrajectory:
     points_n: np.ndarray
     speed_m_s: float
     segment: str = "trajectory"
+    # Computed once: ``at`` runs every control step and must not grow with the waypoint count.
     _cum: np.ndarray = field(init=False, repr=False, compare=False)  # (K,) arc length at each point, m
+    _cum_list: list = field(init=False, repr=False, compare=False)  # the same as floats, for bisect
+    _leg: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1, 3) P[k+1] - P[k], m
+    _leg_m: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1,) cum[k+1] - cum[k], m
+    _vel: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1, 3) leg / length * speed, m/s
 
     def __post_init__(self):
         P = np.asarray(self.points_n, float)
@@ -28,9 +34,15 @@ class PolylineTrajectory:
         if not (np.isfinite(self.speed_m_s) and self.speed_m_s > 0):
             raise GuidanceError(self.segment, "speed_m_s", self.speed_m_s, "must be > 0")
         object.__setattr__(self, "points_n", P)
-        # computed once: ``at`` runs every control step, and recomputing made its cost grow
-        # with the number of waypoints
-        object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]))
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        leg, leg_m = P[1:] - P[:-1], cum[1:] - cum[:-1]
+        object.__setattr__(self, "_cum", cum)
+        object.__setattr__(self, "_cum_list", cum.tolist())
+        object.__setattr__(self, "_leg", leg)
+        object.__setattr__(self, "_leg_m", leg_m)
+        # a repeated waypoint makes a zero-length leg, which ``at`` never lands on
+        unit = np.divide(leg, leg_m[:, None], out=np.zeros_like(leg), where=leg_m[:, None] > 0)
+        object.__setattr__(self, "_vel", unit * self.speed_m_s)
 
     @property
     def cumulative_m(self) -> np.ndarray:
@@ -48,15 +60,17 @@ class PolylineTrajectory:
         return self.length_m / self.speed_m_s
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(p_n (3,) m, v_n (3,) m/s) at time t s (held at the end, v = 0, after the last point)."""
+        """(p_n (3,) m, v_n (3,) m/s) at time t s (held at the end, v = 0, after the last point).
+
+        O(log K): a bisection of the cached arc lengths (a Python list: bisect on floats costs
+        less than numpy's dispatch for one value) and one leg's cached terms.
+        """
         s = self.speed_m_s * max(t, 0.0)
-        cum = self._cum
+        cum = self._cum_list
         if s >= cum[-1]:
             return self.points_n[-1].copy(), np.zeros(3)
-        k = int(np.searchsorted(cum, s, side="right") - 1)
-        d = self.points_n[k + 1] - self.points_n[k]
-        L = cum[k + 1] - cum[k]
-        return self.points_n[k] + d * ((s - cum[k]) / L), d / L * self.speed_m_s
+        k = bisect.bisect_right(cum, s) - 1
+        return self.points_n[k] + self._leg[k] * ((s - cum[k]) / self._leg_m[k]), self._vel[k].copy()
 
 
 DOWN_N = np.array([0.0, 0.0, 1.0])
