@@ -165,10 +165,17 @@ def collision(n_queries: int = 200, seed: int = 0) -> dict[str, float]:
     return out
 
 
-def trajectory(calls: int = 20_000, repeats: int = 7) -> dict[str, float]:
+def trajectory(calls: int = 4000, repeats: int = 9) -> dict[str, float]:
     """``PolylineTrajectory.at`` per call, us, at 26 and 20 000 waypoints (seeded random walks,
-    1 m legs): ``calls`` times spread evenly over each duration (every call lands on another
-    leg), the two sizes timed in turn ``repeats`` times; medians, and their ratio."""
+    1 m legs, 0.25 m/s), for three call patterns, the two sizes timed in turn ``repeats``
+    times; medians and their ratio (20 000 / 26):
+
+    - ``steps`` (the main figure): a control loop's calls, t advancing by 0.02 s from 0.
+    - ``spread``: ``calls`` times spread evenly over each duration (with 20 000 waypoints every
+      call lands on the next leg).
+    - ``random``: uniform random times (the bisection every call; with 20 000 waypoints the
+      cached arrays no longer sit in the cache).
+    """
     from seasnake.guidance.trajectory import PolylineTrajectory
 
     rng = np.random.default_rng(0)
@@ -177,18 +184,24 @@ def trajectory(calls: int = 20_000, repeats: int = 7) -> dict[str, float]:
         legs = rng.normal(size=(n - 1, 3))
         P = np.vstack([np.zeros(3), np.cumsum(legs / np.linalg.norm(legs, axis=1, keepdims=True), axis=0)])
         tracks[n] = PolylineTrajectory(P, 0.25)
-    per_call: dict[int, list[float]] = {n: [] for n in tracks}
-    for _ in range(repeats):
-        for n, tr in tracks.items():
-            ts = np.linspace(0.0, tr.duration_s, calls).tolist()
-            at = tr.at
-            t0 = time.perf_counter()
-            for t in ts:
-                at(t)
-            per_call[n].append((time.perf_counter() - t0) / calls)
-    small, big = (1e6 * statistics.median(per_call[n]) for n in (26, 20_000))
-    return {
-        "trajectory_at_26_waypoints_us": small,
-        "trajectory_at_20000_waypoints_us": big,
-        "trajectory_at_ratio_20000_to_26": big / small,
+    patterns = {
+        "steps": lambda tr: (0.02 * np.arange(calls)).tolist(),
+        "spread": lambda tr: np.linspace(0.0, tr.duration_s, calls).tolist(),
+        "random": lambda tr: rng.uniform(0.0, tr.duration_s, calls).tolist(),
     }
+    out: dict[str, float] = {}
+    for name, times in patterns.items():
+        per_call: dict[int, list[float]] = {n: [] for n in tracks}
+        for _ in range(repeats):
+            for n, tr in tracks.items():
+                ts, at = times(tr), tr.at
+                t0 = time.perf_counter()
+                for t in ts:
+                    at(t)
+                per_call[n].append((time.perf_counter() - t0) / calls)
+        small, big = (1e6 * statistics.median(per_call[n]) for n in tracks)
+        tag = "" if name == "steps" else f"{name}_"
+        out[f"trajectory_at_{tag}26_waypoints_us"] = small
+        out[f"trajectory_at_{tag}20000_waypoints_us"] = big
+        out[f"trajectory_at_{tag}ratio_20000_to_26"] = big / small
+    return out

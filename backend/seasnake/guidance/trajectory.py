@@ -24,6 +24,8 @@ class PolylineTrajectory:
     _leg: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1, 3) P[k+1] - P[k], m
     _leg_m: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1,) cum[k+1] - cum[k], m
     _vel: np.ndarray = field(init=False, repr=False, compare=False)  # (K-1, 3) leg / length * speed, m/s
+    # [k]: the leg of the last call, tried first (any value gives the same result: it is checked)
+    _hint: list = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         P = np.asarray(self.points_n, float)
@@ -43,6 +45,7 @@ class PolylineTrajectory:
         # a repeated waypoint makes a zero-length leg, which ``at`` never lands on
         unit = np.divide(leg, leg_m[:, None], out=np.zeros_like(leg), where=leg_m[:, None] > 0)
         object.__setattr__(self, "_vel", unit * self.speed_m_s)
+        object.__setattr__(self, "_hint", [0])
 
     @property
     def cumulative_m(self) -> np.ndarray:
@@ -62,14 +65,22 @@ class PolylineTrajectory:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(p_n (3,) m, v_n (3,) m/s) at time t s (held at the end, v = 0, after the last point).
 
+        O(1) when t falls on the last call's leg or the next (a control loop's steps), else
         O(log K): a bisection of the cached arc lengths (a Python list: bisect on floats costs
-        less than numpy's dispatch for one value) and one leg's cached terms.
+        less than numpy's dispatch for one value); then one leg's cached terms. The leg found
+        is the unique k with cum[k] <= s < cum[k + 1] either way.
         """
         s = self.speed_m_s * max(t, 0.0)
         cum = self._cum_list
         if s >= cum[-1]:
             return self.points_n[-1].copy(), np.zeros(3)
-        k = bisect.bisect_right(cum, s) - 1
+        k = self._hint[0]
+        if not cum[k] <= s < cum[k + 1]:
+            if k + 2 < len(cum) and cum[k + 1] <= s < cum[k + 2]:
+                k += 1
+            else:
+                k = bisect.bisect_right(cum, s) - 1
+            self._hint[0] = k
         return self.points_n[k] + self._leg[k] * ((s - cum[k]) / self._leg_m[k]), self._vel[k].copy()
 
 
