@@ -1,11 +1,14 @@
-"""Shared fixtures: the bundled robot, its model and plant (built once per session)."""
+"""Shared fixtures: the bundled robot, its model and plant (built once per session); the numba
+warm-up before the tests start."""
 
 from __future__ import annotations
 
 import copy
 import os
 import tomllib
+import warnings
 from importlib import resources
+from pathlib import Path
 
 import pytest
 
@@ -21,6 +24,59 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 from seasnake.physics.simulator import Plant  # noqa: E402
 from seasnake.robot import build_model, eely500  # noqa: E402
 from seasnake.robot.spec import parse_robot  # noqa: E402
+
+
+REPO = Path(__file__).resolve().parents[1]
+_NUMBA_STAMP = "seasnake/numba_sources"
+
+
+def _numba_sources() -> dict[str, list[float]]:
+    """(mtime, size) of every module with cached numba functions (``cache=True``): numba keys
+    its on-disk cache by the same stamp."""
+    out = {}
+    for path in sorted((REPO / "backend" / "seasnake").rglob("*.py")):
+        if "cache=True" in path.read_text(encoding="utf-8"):
+            st = path.stat()
+            out[str(path.relative_to(REPO))] = [st.st_mtime, st.st_size]
+    return out
+
+
+def _warm_compiled_code() -> None:
+    """Compile the numba code once, in this process, before any test: short runs of the
+    joystick, waypoint and wall-mapping loops through the runner (the kernel, the engine with
+    its laws, the allocation, the inspection law); numba caches them under __pycache__. Without
+    it, on a fresh checkout each pytest-xdist worker and each run child the server tests start
+    (every one a new process) compiles the same code at once, a minute or more of CPU each on
+    this 2-core machine, and runs time out. What is not reached here compiles at first use."""
+    from seasnake.mission.runner import run_mission
+    from seasnake.mission.spec import load_mission, parse_mission
+
+    robot = build_model(eely500())
+    joystick = {"type": "joystick", "duration_s": 1.0, "schedule": [{"t_start_s": 0.0, "t_end_s": 1.0, "surge": 1.0}]}
+    waypoints = {"type": "waypoints", "points_ned_m": [[0.0, 0.0, 5.0], [2.0, 0.0, 5.0]], "acceptance_radius_m": 1.0}
+    run_mission(parse_mission({"version": 1, "segments": [joystick, waypoints]}), base_dir=REPO, robot=robot)
+    wall = load_mission(REPO / "missions" / "demo_wall_mapping.yaml")
+    line = wall.segments[0].model_copy(update={"width_m": 2.0, "margin_top_m": 10.0, "margin_bottom_m": 17.0, "speed_m_s": 1.0})
+    run_mission(wall.model_copy(update={"segments": [line]}), base_dir=REPO, robot=robot)
+
+
+def pytest_configure(config):
+    """The numba warm-up (``_warm_compiled_code``) in the process that starts the tests (the
+    pytest-xdist controller, before its workers start), when a module with numba code changed
+    since the last warm-up (always on a fresh checkout or without pytest's cache)."""
+    if hasattr(config, "workerinput") or config.option.collectonly:
+        return
+    cache = getattr(config, "cache", None)
+    sources = _numba_sources()
+    if cache is not None and cache.get(_NUMBA_STAMP, None) == sources:
+        return
+    try:
+        _warm_compiled_code()
+    except Exception as exc:  # the tests that reach the failing code will say what it is
+        warnings.warn(f"numba warm-up failed ({type(exc).__name__}: {exc}); the tests compile on first use")
+        return
+    if cache is not None:
+        cache.set(_NUMBA_STAMP, sources)
 
 
 def pytest_collection_modifyitems(config, items):
