@@ -64,7 +64,7 @@ def pytest_configure(config):
     """The numba warm-up (``_warm_compiled_code``) in the process that starts the tests (the
     pytest-xdist controller, before its workers start), when a module with numba code changed
     since the last warm-up (always on a fresh checkout or without pytest's cache)."""
-    if hasattr(config, "workerinput") or config.option.collectonly:
+    if hasattr(config, "workerinput") or config.option.collectonly or config.option.help:
         return
     cache = getattr(config, "cache", None)
     sources = _numba_sources()
