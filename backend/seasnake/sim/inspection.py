@@ -87,12 +87,6 @@ class InspectionRun:
     stop_reason: str | None = None  # set when a guard stopped the loop (cancelled, diverged)
 
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    """(4,) w, x, y, z of a rotation matrix."""
-    qq = pin.Quaternion(R)
-    return np.array([qq.w, qq.x, qq.y, qq.z])
-
-
 def along_wall_rotation(axis_n: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of a link running along a wall: x the horizontal tangent (down x the
     wall-facing axis), z down. For a wall to the east (axis +e) x points north."""
