@@ -1,11 +1,12 @@
-"""The default step is accurate: thesis-case trajectories within 1% of a 10x finer step."""
+"""The default step is accurate: thesis-case trajectories within 1% of a 10x finer step
+(measured errors and the choice of the step: docs/engine.md)."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from seasnake.physics import kernel
-from seasnake.physics.simulator import Plant
+from seasnake.physics.simulator import DEFAULT_INTEGRATION_DT_S, Plant
 from seasnake.sim.joystick import ClosedLoopSettings, run_joystick, thesis_schedule
 from seasnake.validation.cases import AXES, initial_configuration, shape_joints
 
@@ -13,14 +14,15 @@ from seasnake.validation.cases import AXES, initial_configuration, shape_joints
 @pytest.mark.parametrize("shape", ["straight", "U"])
 @pytest.mark.parametrize("axis", AXES)
 def test_default_step_matches_ten_times_finer(robot, shape, axis):
-    """Same controller rate (50 Hz, commands held); the physics integrated at the default
-    0.01 s step or at 0.001 s. Shortened thesis schedule: 10 s command, 10 s rest, 10 s reverse."""
+    """Same controller rate (50 Hz, commands held); the physics integrated at the default step
+    or at a tenth of it. Shortened thesis schedule: 10 s command, 10 s rest, 10 s reverse.
+    Position within 1% of the distance travelled, velocity within 1% of the peak speed."""
     schedule = thesis_schedule(AXES.index(axis), command_s=10.0, rest_s=10.0, lead_s=1.0)
     settings = ClosedLoopSettings(shape_joints(robot, shape))
     q0 = initial_configuration(robot, shape)
     coarse = run_joystick(Plant.create(robot), schedule, 32.0, settings, q0)
-    assert Plant.create(robot).integration_dt == 0.01
-    fine = run_joystick(Plant.create(robot, integration_dt=0.001), schedule, 32.0, settings, q0)
+    assert Plant.create(robot).integration_dt == DEFAULT_INTEGRATION_DT_S
+    fine = run_joystick(Plant.create(robot, integration_dt=DEFAULT_INTEGRATION_DT_S / 10), schedule, 32.0, settings, q0)
     travel = np.linalg.norm(fine.p_n - fine.p_n[0], axis=1).max()
     dev = np.linalg.norm(coarse.p_n - fine.p_n, axis=1).max()
     assert travel > 0.1

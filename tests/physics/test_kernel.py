@@ -133,6 +133,25 @@ def test_workspace_cache_and_in_place_steps_change_nothing(setup):
         np.testing.assert_array_equal(x, y)
 
 
+def test_general_paths_equal_the_serial_chain_paths(setup):
+    """The tree path of the mass pass (composites per body) and the general joint rotation
+    (Rodrigues, any E) give what the serial-chain and coordinate-axis paths give."""
+    robot, _, _, ch = setup
+    general = ch._replace(serial=np.zeros(1, np.int64), axis_id=np.full_like(ch.axis_id, -1))
+    w, wg = kernel.make_work(ch), kernel.make_work(general)
+    rng = np.random.default_rng(8)
+    a, b = np.empty(robot.nv), np.empty(robot.nv)
+    for _ in range(10):
+        q, zeta = random_state(robot, rng)
+        T, tau, vc = rng.uniform(-60, 60, robot.spec.n_thrusters), rng.normal(size=robot.n_joints), rng.normal(size=3)
+        kernel.acceleration_into(q, zeta, T, tau, vc, ch, w, a)
+        kernel.acceleration_into(q, zeta, T, tau, vc, general, wg, b)
+        close(wg.M, w.M, 1e-13)
+        close(b, a, 1e-12)
+        for x, y in zip((wg.R0b, wg.p0b, wg.S0), (w.R0b, w.p0b, w.S0)):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-14)
+
+
 def test_inertia_carried_to_the_base_frame(robot):
     """The 3x3-block congruence of the mass pass equals X^T I X with Pinocchio's action matrix."""
     rng = np.random.default_rng(1)

@@ -60,23 +60,29 @@ from numba import njit
 from seasnake.physics.hydro import LinkHydro, restoring_matrix
 from seasnake.robot.model import RobotModel
 
-_FAST = dict(cache=True, _nrt=False, error_model="numpy")
+_FAST = dict(cache=True, _nrt=False, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
 """Options of the allocation-free functions: no reference counting (numba's NRT increfs and
 decrefs every array taken out of the chain and workspace tuples, atomically: that was most
 of the time), no zero-division checks (a division by zero gives inf / nan, which the plant's
-finiteness check reports). Such a function cannot allocate."""
+finiteness check reports), and the fast-math flags that let LLVM fuse and reorder sums
+(contract, reassoc, nsz, arcp; not nnan / ninf: a diverging state must stay nan / inf).
+Such a function cannot allocate."""
 
 KernelChain = namedtuple(
     "KernelChain",
     [
         "parent", "E", "r", "axis", "link_body", "I_RB", "M_A", "I_link", "D_L", "G", "strip_p", "strip_w",
         "link_axis", "drag_coeff", "link_centre", "axial_coeff", "armature", "thr_link", "thr_wrench",
+        "axis_id", "body_link", "serial",
     ],
 )
 KernelChain.__doc__ = """Constant arrays of the compiled kernel (``ChainArrays.kernel()``): those of
 ``ChainArrays`` less ``W_thr``, plus ``I_link`` (N, 6, 6) = I_RB + M_A, and the thrusters as
 ``thr_link`` (r,) int, the link each thruster sits on, and ``thr_wrench`` (r, 6), its wrench
-per newton in that link's joint frame."""
+per newton in that link's joint frame; for the fast paths ``axis_id`` (nb,) int, 0 / 1 / 2 for a
+joint about that coordinate axis with E = identity (-1 otherwise), ``body_link`` (nb,) int, the
+link a body carries (-1 none), ``serial`` (1,) int, 1 for a serial chain (parent[k] = k - 1) with
+at most one link per body."""
 
 KernelThrusters = namedtuple("KernelThrusters", ["alive", "u_max", "u_min", "model_id", "tau", "alpha", "beta", "ct"])
 KernelThrusters.__doc__ = """Thruster constants of ``rk4_step_into``: alive (r,) bool, u_max, u_min
@@ -197,13 +203,29 @@ def _kernel_chain(parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip
     if np.any(parent[1:] >= np.arange(1, parent.size)) or parent[0] != -1:
         raise ValueError("bodies must come after their parents (parent[k] < k) with body 0 the root")
     thr_link, thr_wrench = _thruster_links(np.asarray(W_thr, float))
+    E = np.asarray(E, float)
+    axis = np.asarray(axis, float)
+    link_body = np.asarray(link_body, np.int64)
+    nb = parent.size
+    axis_id = np.full(nb, -1, np.int64)
+    for k in range(1, nb):
+        for j in range(3):
+            if np.array_equal(axis[k], np.eye(3)[j]) and np.array_equal(E[k], np.eye(3)):
+                axis_id[k] = j
+    body_link = np.full(nb, -1, np.int64)
+    single = True
+    for i, b in enumerate(link_body):
+        single &= bool(body_link[b] == -1)
+        body_link[b] = i
+    serial = np.array([int(single and bool(np.all(parent[1:] == np.arange(nb - 1))))], np.int64)
     c = np.ascontiguousarray
     return KernelChain(
-        parent=c(parent), E=c(E, float), r=c(r, float), axis=c(axis, float), link_body=c(link_body, np.int64),
+        parent=c(parent), E=c(E), r=c(r, float), axis=c(axis), link_body=c(link_body),
         I_RB=c(I_RB, float), M_A=c(M_A, float), I_link=c(np.asarray(I_RB, float) + np.asarray(M_A, float)),
         D_L=c(D_L, float), G=c(G, float), strip_p=c(strip_p, float), strip_w=c(strip_w, float),
         link_axis=c(link_axis, float), drag_coeff=c(drag_coeff, float), link_centre=c(link_centre, float),
         axial_coeff=c(axial_coeff, float), armature=c(armature, float), thr_link=thr_link, thr_wrench=thr_wrench,
+        axis_id=axis_id, body_link=body_link, serial=serial,
     )
 
 
@@ -419,21 +441,34 @@ def chain_kinematics(q, zeta, parent, E, r, axis):
 def _strip_drag_into(nu_r, strip_p, strip_w, e, coeff, f):
     """f += quadratic cross-flow drag (thesis eq. 2.58-2.59) of one link, joint frame."""
     v0, v1, v2, w0, w1, w2 = nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4], nu_r[5]
-    for k in range(strip_p.shape[0]):
+    e0, e1, e2 = e[0], e[1], e[2]
+    F0 = 0.0
+    F1 = 0.0
+    F2 = 0.0
+    N0 = 0.0
+    N1 = 0.0
+    N2 = 0.0
+    for k in range(strip_p.shape[0]):  # sums in locals: no store in the loop, so it vectorises
         p0, p1, p2 = strip_p[k, 0], strip_p[k, 1], strip_p[k, 2]
         a0 = v0 + w1 * p2 - w2 * p1
         a1 = v1 + w2 * p0 - w0 * p2
         a2 = v2 + w0 * p1 - w1 * p0
-        along = a0 * e[0] + a1 * e[1] + a2 * e[2]
-        n0, n1, n2 = a0 - along * e[0], a1 - along * e[1], a2 - along * e[2]
+        along = a0 * e0 + a1 * e1 + a2 * e2
+        n0, n1, n2 = a0 - along * e0, a1 - along * e1, a2 - along * e2
         g = -coeff * strip_w[k] * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         f0, f1, f2 = g * n0, g * n1, g * n2
-        f[0] += f0
-        f[1] += f1
-        f[2] += f2
-        f[3] += p1 * f2 - p2 * f1
-        f[4] += p2 * f0 - p0 * f2
-        f[5] += p0 * f1 - p1 * f0
+        F0 += f0
+        F1 += f1
+        F2 += f2
+        N0 += p1 * f2 - p2 * f1
+        N1 += p2 * f0 - p0 * f2
+        N2 += p0 * f1 - p1 * f0
+    f[0] += F0
+    f[1] += F1
+    f[2] += F2
+    f[3] += N0
+    f[4] += N1
+    f[5] += N2
 
 
 @njit(**_FAST)
@@ -504,12 +539,37 @@ def _positions_into(q, ch, w):
             Rrel[0, i, j] = R0b[0, i, j]
     for i in range(6):
         S0[0, i] = 0.0
+    axis_id = ch.axis_id
     for k in range(1, nb):
         pa = parent[k]
-        _rot_axis_into(axis[k], q[6 + k], tmp)
-        _mat3_mul_into(E[k], tmp, Rrel[k])
         Rp = R0b[pa]
-        _mat3_mul_into(Rp, Rrel[k], R0b[k])
+        j = axis_id[k]
+        if j >= 0:
+            # rotation about coordinate axis j: e_a -> c e_a + s e_b, e_b -> -s e_a + c e_b
+            a = (j + 1) % 3
+            b = (j + 2) % 3
+            th = q[6 + k]
+            cs, sn = np.cos(th), np.sin(th)
+            Rr = Rrel[k]
+            Rr[j, j] = 1.0
+            Rr[j, a] = 0.0
+            Rr[j, b] = 0.0
+            Rr[a, j] = 0.0
+            Rr[b, j] = 0.0
+            Rr[a, a] = cs
+            Rr[b, b] = cs
+            Rr[b, a] = sn
+            Rr[a, b] = -sn
+            Rb = R0b[k]
+            for i in range(3):
+                ra, rb = Rp[i, a], Rp[i, b]
+                Rb[i, a] = cs * ra + sn * rb
+                Rb[i, b] = cs * rb - sn * ra
+                Rb[i, j] = Rp[i, j]
+        else:
+            _rot_axis_into(axis[k], q[6 + k], tmp)
+            _mat3_mul_into(E[k], tmp, Rrel[k])
+            _mat3_mul_into(Rp, Rrel[k], R0b[k])
         r0, r1, r2 = r[k, 0], r[k, 1], r[k, 2]
         for i in range(3):
             p0b[k, i] = p0b[pa, i] + Rp[i, 0] * r0 + Rp[i, 1] * r1 + Rp[i, 2] * r2
@@ -579,57 +639,87 @@ def _inertia_to_base_add(I, R, p, out, s33):
 
 
 @njit(**_FAST)
+def _mass_column(k, F, ch, w):
+    """Column 5 + k of M from F = Ic[k] S0[k] (and its mirror row)."""
+    M, S0, parent = w.M, w.S0, ch.parent
+    col = 5 + k
+    s = S0[k]
+    M[col, col] = s[0] * F[0] + s[1] * F[1] + s[2] * F[2] + s[3] * F[3] + s[4] * F[4] + s[5] * F[5] + ch.armature[col]
+    j = parent[k]
+    while j > 0:
+        sj = S0[j]
+        m = sj[0] * F[0] + sj[1] * F[1] + sj[2] * F[2] + sj[3] * F[3] + sj[4] * F[4] + sj[5] * F[5]
+        M[5 + j, col] = m
+        M[col, 5 + j] = m
+        j = parent[j]
+    for i in range(6):
+        M[i, col] = F[i]
+        M[col, i] = F[i]
+
+
+@njit(**_FAST, inline="always")
+def _inertia_times(I, s, F):
+    """F (6,) = I (6,6) s (6,)."""
+    for i in range(6):
+        F[i] = I[i, 0] * s[0] + I[i, 1] * s[1] + I[i, 2] * s[2] + I[i, 3] * s[3] + I[i, 4] * s[4] + I[i, 5] * s[5]
+
+
+@njit(**_FAST)
 def _mass_into(ch, w):
     """M (nv,nv) of ``w`` by the composite-rigid-body algorithm in the base frame (needs the
-    configuration pass)."""
+    configuration pass). Every link's inertia is carried to the base frame once; composites
+    are then plain sums: M[:6, :6] = Ic[0], M[:6, 5+k] = Ic[k] S0[k], M[5+j, 5+k] =
+    S0[j] . Ic[k] S0[k] for j an ancestor of k. A serial chain keeps one running composite
+    (only Ic[0] is then filled); a tree sums every body's."""
     parent, link_body, I_link, armature = ch.parent, ch.link_body, ch.I_link, ch.armature
     nb = parent.shape[0]
     nv = armature.shape[0]
-    Ic, S0, M = w.Ic, w.S0, w.M
-    for b in range(nb):
+    Ic, M = w.Ic, w.M
+    F = w.s6[0]
+    if ch.serial[0] == 1:
+        C = Ic[0]
         for i in range(6):
             for j in range(6):
-                Ic[b, i, j] = 0.0
-    for i in range(link_body.shape[0]):
-        b = link_body[i]
-        if b == 0:
-            for k in range(6):
-                for l in range(6):
-                    Ic[0, k, l] += I_link[i, k, l]
-        else:
-            _inertia_to_base_add(I_link[i], w.R0b[b], w.p0b[b], Ic[b], w.s33)
-    for k in range(nb - 1, 0, -1):
-        pa = parent[k]
-        for i in range(6):
-            for j in range(6):
-                Ic[pa, i, j] += Ic[k, i, j]
-    for a in range(nv):
-        for b in range(nv):
-            M[a, b] = 0.0
+                C[i, j] = 0.0
+        for k in range(nb - 1, 0, -1):
+            li = ch.body_link[k]
+            if li >= 0:
+                _inertia_to_base_add(I_link[li], w.R0b[k], w.p0b[k], C, w.s33)
+            _inertia_times(C, w.S0[k], F)
+            _mass_column(k, F, ch, w)
+        li = ch.body_link[0]
+        if li >= 0:
+            for i in range(6):
+                for j in range(6):
+                    C[i, j] += I_link[li, i, j]
+    else:
+        for b in range(nb):
+            for i in range(6):
+                for j in range(6):
+                    Ic[b, i, j] = 0.0
+        for i in range(link_body.shape[0]):
+            b = link_body[i]
+            if b == 0:
+                for k in range(6):
+                    for l in range(6):
+                        Ic[0, k, l] += I_link[i, k, l]
+            else:
+                _inertia_to_base_add(I_link[i], w.R0b[b], w.p0b[b], Ic[b], w.s33)
+        for k in range(nb - 1, 0, -1):
+            pa = parent[k]
+            for i in range(6):
+                for j in range(6):
+                    Ic[pa, i, j] += Ic[k, i, j]
+        for a in range(nv):
+            for b in range(nv):
+                M[a, b] = 0.0
+        for k in range(1, nb):
+            _inertia_times(Ic[k], w.S0[k], F)
+            _mass_column(k, F, ch, w)
     for i in range(6):
         for j in range(6):
             M[i, j] = Ic[0, i, j]
-    F = w.s6[0]
-    for k in range(1, nb):
-        Ick = Ic[k]
-        s = S0[k]
-        for i in range(6):
-            F[i] = (Ick[i, 0] * s[0] + Ick[i, 1] * s[1] + Ick[i, 2] * s[2]
-                    + Ick[i, 3] * s[3] + Ick[i, 4] * s[4] + Ick[i, 5] * s[5])
-        col = 5 + k
-        M[col, col] = s[0] * F[0] + s[1] * F[1] + s[2] * F[2] + s[3] * F[3] + s[4] * F[4] + s[5] * F[5]
-        j = parent[k]
-        while j > 0:
-            sj = S0[j]
-            m = sj[0] * F[0] + sj[1] * F[1] + sj[2] * F[2] + sj[3] * F[3] + sj[4] * F[4] + sj[5] * F[5]
-            M[5 + j, col] = m
-            M[col, 5 + j] = m
-            j = parent[j]
-        for i in range(6):
-            M[i, col] = F[i]
-            M[col, i] = F[i]
-    for a in range(nv):
-        M[a, a] += armature[a]
+        M[i, i] += armature[i]
 
 
 @njit(**_FAST)
@@ -766,6 +856,7 @@ def _rhs_core(zeta, thrust, tau_joint, v_c_n, restoring, ch, w, rhs):
         d0[i] = Rw[2, i]
         vcb0[i] = Rw[0, i] * v_c_n[0] + Rw[1, i] * v_c_n[1] + Rw[2, i] * v_c_n[2]
     f, mu, tmp, nu_r, acc = w.s6[0], w.s6[1], w.s6[2], w.s6[3], w.s6[4]
+    still = v_c_n[0] == 0.0 and v_c_n[1] == 0.0 and v_c_n[2] == 0.0
     for i in range(n_links):
         b = link_body[i]
         Rb = R0b[b]
@@ -785,32 +876,50 @@ def _rhs_core(zeta, thrust, tau_joint, v_c_n, restoring, ch, w, rhs):
         acc[0] += nu[4] * vc2 - nu[5] * vc1
         acc[1] += nu[5] * vc0 - nu[3] * vc2
         acc[2] += nu[3] * vc1 - nu[4] * vc0
-        Irb = ch.I_RB[i]
-        Ma = ch.M_A[i]
         Dl = ch.D_L[i]
-        # the same Newton-Euler form twice: the body on its own motion, the entrained water
-        # (Kirchhoff) on the motion relative to the current; then linear damping
-        for k in range(6):
-            s_rc = 0.0
-            s_rv = 0.0
-            s_ac = 0.0
-            s_av = 0.0
-            s_d = 0.0
-            for l in range(6):
-                s_rc += Irb[k, l] * cb[l]
-                s_rv += Irb[k, l] * nu[l]
-                s_ac += Ma[k, l] * acc[l]
-                s_av += Ma[k, l] * nu_r[l]
-                s_d += Dl[k, l] * nu_r[l]
-            f[k] = fthr[i, k] - s_rc - s_ac - s_d
-            mu[k] = s_rv
-            tmp[k] = s_av
-        _cross_force_into(nu, mu, acc)  # acc is free now: reuse as scratch
-        for k in range(6):
-            f[k] -= acc[k]
-        _cross_force_into(nu_r, tmp, acc)
-        for k in range(6):
-            f[k] -= acc[k]
+        if still:
+            # no current: nu_r = nu and acc = c, so body and water share one Newton-Euler form
+            # with I_RB + M_A
+            Il = ch.I_link[i]
+            for k in range(6):
+                s_c = 0.0
+                s_v = 0.0
+                s_d = 0.0
+                for l in range(6):
+                    s_c += Il[k, l] * cb[l]
+                    s_v += Il[k, l] * nu[l]
+                    s_d += Dl[k, l] * nu[l]
+                f[k] = fthr[i, k] - s_c - s_d
+                mu[k] = s_v
+            _cross_force_into(nu, mu, acc)
+            for k in range(6):
+                f[k] -= acc[k]
+        else:
+            Irb = ch.I_RB[i]
+            Ma = ch.M_A[i]
+            # the same Newton-Euler form twice: the body on its own motion, the entrained water
+            # (Kirchhoff) on the motion relative to the current; then linear damping
+            for k in range(6):
+                s_rc = 0.0
+                s_rv = 0.0
+                s_ac = 0.0
+                s_av = 0.0
+                s_d = 0.0
+                for l in range(6):
+                    s_rc += Irb[k, l] * cb[l]
+                    s_rv += Irb[k, l] * nu[l]
+                    s_ac += Ma[k, l] * acc[l]
+                    s_av += Ma[k, l] * nu_r[l]
+                    s_d += Dl[k, l] * nu_r[l]
+                f[k] = fthr[i, k] - s_rc - s_ac - s_d
+                mu[k] = s_rv
+                tmp[k] = s_av
+            _cross_force_into(nu, mu, acc)  # acc is free now: reuse as scratch
+            for k in range(6):
+                f[k] -= acc[k]
+            _cross_force_into(nu_r, tmp, acc)
+            for k in range(6):
+                f[k] -= acc[k]
         if ch.drag_coeff[i] != 0.0:
             _strip_drag_into(nu_r, ch.strip_p[i], ch.strip_w[i], ch.link_axis[i], ch.drag_coeff[i], f)
         if ch.axial_coeff[i] != 0.0:
@@ -1083,7 +1192,8 @@ def rk4_step_into(q0, zeta0, Omega0, thrust_req, tau_joint, v_c_n, h, th, ch, w,
 @njit(**_FAST)
 def plant_step_into(q, zeta, Omega, thrust_req, tau_joint, v_c_n, dt, n_sub, th, ch, w, q_out, zeta_out, Omega_out):
     """One control period dt: ``n_sub`` RKMK4 steps of dt / n_sub with the commands held,
-    from (q, zeta, Omega) into (q_out, zeta_out, Omega_out) (which may be the inputs)."""
+    from (q, zeta, Omega) into (q_out, zeta_out, Omega_out) (which may be the inputs).
+    Returns whether the result is finite."""
     for i in range(q.shape[0]):
         q_out[i] = q[i]
     for i in range(zeta.shape[0]):
@@ -1093,6 +1203,14 @@ def plant_step_into(q, zeta, Omega, thrust_req, tau_joint, v_c_n, dt, n_sub, th,
     h = dt / n_sub
     for _ in range(n_sub):
         rk4_step_into(q_out, zeta_out, Omega_out, thrust_req, tau_joint, v_c_n, h, th, ch, w, q_out, zeta_out, Omega_out)
+    s = 0.0
+    for i in range(q_out.shape[0]):
+        s += q_out[i]
+    for i in range(zeta_out.shape[0]):
+        s += zeta_out[i]
+    for i in range(Omega_out.shape[0]):
+        s += Omega_out[i]
+    return np.isfinite(s)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1116,9 +1234,28 @@ def _legacy_chain(parent, E, r, axis, link_body, I_RB, M_A, D_L, G, W_thr, strip
                 thr_link[t] = i
                 for k in range(6):
                     thr_wrench[t, k] = W_thr[i, k, t]
+    nb = parent.shape[0]
+    axis_id = np.full(nb, -1, np.int64)
+    body_link = np.full(nb, -1, np.int64)
+    serial = np.ones(1, np.int64)
+    for k in range(1, nb):
+        if parent[k] != k - 1:
+            serial[0] = 0
+        eye = True
+        for i in range(3):
+            for j in range(3):
+                if E[k, i, j] != (1.0 if i == j else 0.0):
+                    eye = False
+        for j in range(3):
+            if eye and axis[k, j] == 1.0 and axis[k, (j + 1) % 3] == 0.0 and axis[k, (j + 2) % 3] == 0.0:
+                axis_id[k] = j
+    for i in range(link_body.shape[0]):
+        if body_link[link_body[i]] != -1:
+            serial[0] = 0
+        body_link[link_body[i]] = i
     return KernelChain(
         parent, E, r, axis, link_body, I_RB, M_A, I_RB + M_A, D_L, G, strip_p, strip_w, link_axis, drag_coeff,
-        link_centre, axial_coeff, armature, thr_link, thr_wrench,
+        link_centre, axial_coeff, armature, thr_link, thr_wrench, axis_id, body_link, serial,
     )
 
 
@@ -1242,139 +1379,3 @@ class CompiledDynamics:
         for i, b in enumerate(ch.link_body):
             out += J[b].T @ ch.W_thr[i]
         return out
-
-
-# ---------------------------------------------------------------------------------------
-# Timing (not a test: figures for docs/engine.md and the lead's bench)
-
-
-@njit(cache=True)
-def _bench_eval(n, q, zeta, thrust, tau, vc, ch, w, out):
-    """n evaluations at alternating configurations (no cache hits)."""
-    s = 0.0
-    for i in range(n):
-        q[7] += 1e-9 if i % 2 == 0 else -1e-9
-        eval_into(q, zeta, thrust, tau, vc, True, ch, w, out)
-        s += out[0]
-    return s
-
-
-@njit(cache=True)
-def _bench_rhs(n, q, zeta, thrust, tau, vc, ch, w, out):
-    """n right-hand sides at one configuration (the velocity pass alone)."""
-    s = 0.0
-    for i in range(n):
-        zeta[0] += 1e-9 if i % 2 == 0 else -1e-9
-        rhs_into(q, zeta, thrust, tau, vc, True, ch, w, out)
-        s += out[0]
-    return s
-
-
-@njit(cache=True)
-def _bench_configuration(n, q, ch, w):
-    """n configuration passes with M and its factor."""
-    s = 0.0
-    for i in range(n):
-        q[7] += 1e-9 if i % 2 == 0 else -1e-9
-        ensure_configuration(q, ch, w, 3)
-        s += w.L[0, 0]
-    return s
-
-
-@njit(cache=True)
-def _bench_control_step(n, q, zeta, Omega, thrust, tau, vc, dt, n_sub, th, ch, w, M6, tau_ff, B6, nu_cmd):
-    """n control periods: control terms at the state, then the plant step (sharing M)."""
-    s = 0.0
-    for _ in range(n):
-        control_terms_into(q, nu_cmd, ch, w, M6, tau_ff, B6)
-        plant_step_into(q, zeta, Omega, thrust, tau, vc, dt, n_sub, th, ch, w, q, zeta, Omega)
-        s += q[0]
-    return s
-
-
-@njit(cache=True)
-def _bench_control_step_unshared(n, q, zeta, Omega, thrust, tau, vc, dt, n_sub, th, ch, w, w2, M6, tau_ff, B6, nu_cmd):
-    """As ``_bench_control_step`` with the controller on its own workspace (no sharing)."""
-    s = 0.0
-    for _ in range(n):
-        control_terms_into(q, nu_cmd, ch, w2, M6, tau_ff, B6)
-        plant_step_into(q, zeta, Omega, thrust, tau, vc, dt, n_sub, th, ch, w, q, zeta, Omega)
-        s += q[0]
-    return s
-
-
-def bench_kernel(n: int = 20000, repeats: int = 5) -> dict[str, float]:
-    """Median microseconds per call of the kernel's pieces, timed inside numba loops of ``n``
-    calls, next to ``pin.aba`` and ``Plant.step`` from Python on the same model (eely500, a
-    bent state with thrust, joint torques and current)."""
-    import statistics
-    import time
-    import timeit
-
-    import pinocchio as pin
-
-    from seasnake.physics.simulator import Plant
-    from seasnake.robot import build_model, eely500
-
-    robot = build_model(eely500())
-    plant = Plant.create(robot)
-    chain = ChainArrays.from_model(robot)
-    ch = chain.kernel()
-    w, w2 = make_work(ch), make_work(ch)
-    th = plant._kernel_thrusters
-    rng = np.random.default_rng(0)
-    q = robot.configuration(q_joints=rng.uniform(-0.5, 0.5, robot.n_joints))
-    zeta = rng.normal(size=robot.nv) * 0.3
-    nr = robot.spec.n_thrusters
-    thrust = rng.uniform(-10, 10, nr)
-    tau = rng.normal(size=robot.n_joints)
-    vc = np.array([0.1, -0.05, 0.0])
-    out = np.empty(robot.nv)
-    M6, tau_ff, B6 = np.empty((6, 6)), np.empty(6), np.empty((6, nr))
-    Omega = np.zeros(nr)
-    nu_cmd = np.array([0.3, 0, 0, 0, 0, 0.0])
-
-    def loop(fn, *args, calls=n):
-        fn(10, *args)  # compile / load
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            fn(calls, *args)
-            times.append((time.perf_counter() - t0) / calls)
-        return statistics.median(times) * 1e6
-
-    res = {
-        "eval_us": loop(_bench_eval, q.copy(), zeta, thrust, tau, vc, ch, w, out),
-        "configuration_us": loop(_bench_configuration, q.copy(), ch, w),
-        "rhs_us": loop(_bench_rhs, q.copy(), zeta.copy(), thrust, tau, vc, ch, w, out),
-    }
-    for n_sub in (1, 2):
-        res[f"control_step_{n_sub}sub_us"] = loop(
-            _bench_control_step, q.copy(), zeta.copy(), Omega.copy(), thrust, tau, vc, 0.02, n_sub, th, ch, w,
-            M6, tau_ff, B6, nu_cmd, calls=n // 4,
-        )
-        res[f"control_step_{n_sub}sub_unshared_us"] = loop(
-            _bench_control_step_unshared, q.copy(), zeta.copy(), Omega.copy(), thrust, tau, vc, 0.02, n_sub, th, ch,
-            w, w2, M6, tau_ff, B6, nu_cmd, calls=n // 4,
-        )
-    model, data = robot.model, robot.model.createData()
-    zero = np.zeros(robot.nv)
-    m = max(n // 4, 1)
-    res["pin_aba_python_us"] = statistics.median(
-        timeit.timeit(lambda: pin.aba(model, data, q, zeta, zero), number=m) / m for _ in range(repeats)
-    ) * 1e6
-    state = plant.initial_state(q, zeta)
-    plant.step(state, thrust, tau, vc)
-    res["plant_step_python_us"] = statistics.median(
-        timeit.timeit(lambda: plant.step(state, thrust, tau, vc), number=m) / m for _ in range(repeats)
-    ) * 1e6
-    plant.control_terms(q, nu_cmd)
-    res["plant_control_terms_python_us"] = statistics.median(
-        timeit.timeit(lambda: plant.control_terms(q, nu_cmd), number=m) / m for _ in range(repeats)
-    ) * 1e6
-    args = chain.as_tuple()
-    acceleration(q, zeta, thrust, tau, vc, *args)
-    res["legacy_acceleration_python_us"] = statistics.median(
-        timeit.timeit(lambda: acceleration(q, zeta, thrust, tau, vc, *args), number=m) / m for _ in range(repeats)
-    ) * 1e6
-    return res

@@ -8,10 +8,10 @@ command a dead or saturated thruster into producing force.
 
 from __future__ import annotations
 
-import math
 import threading
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from seasnake.errors import NonFiniteError, require_finite
@@ -21,8 +21,14 @@ from seasnake.physics.thrusters import ThrusterBank
 from seasnake.robot.model import RobotModel
 
 DEFAULT_INTEGRATION_DT_S = 0.01
-"""Default integration step (s). Shown accurate in tests/physics: energy drift < 1e-6 over
-100 s, thesis-case trajectories within 1% of a 10x finer step."""
+"""Default integration step (s): two RKMK4 steps per 0.02 s control period. Chosen by measured
+accuracy (docs/engine.md; asserted at the default in tests/physics): thesis-case trajectories
+(straight and U, surge/sway/heave, physical profile) within 0.0009% of the distance travelled
+and 0.017% of the peak speed of a 10x finer step (limit 1%); ideal-fluid energy within 6.9e-8
+of the initial kinetic energy over 100 s (limit 1e-6). 0.02 s (one step per period) is stable
+and keeps trajectories within 0.016% / 0.27%, but its energy excursion, 1.16e-6, fails the
+1e-6 limit, so the default stays 0.01 s; ``integration_dt`` remains a parameter of
+``Plant.create``."""
 
 DEFAULT_CONTROL_DT_S = 0.02
 """Default control period (s): controllers run at 50 Hz and hold their commands over two
@@ -85,6 +91,7 @@ class Plant:
     _chain: kernel.KernelChain = field(init=False, repr=False, compare=False)
     _kernel_thrusters: kernel.KernelThrusters = field(init=False, repr=False, compare=False)
     _works: dict = field(init=False, repr=False, compare=False)  # thread id -> kernel.KernelWork
+    _entries: dict = field(init=False, repr=False, compare=False)  # kernel function -> compiled entry point
     _zero_tau: np.ndarray = field(init=False, repr=False, compare=False)
     _zero_vc: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -97,6 +104,7 @@ class Plant:
         object.__setattr__(self, "_args", chain.as_tuple())
         object.__setattr__(self, "_chain", chain.kernel())
         object.__setattr__(self, "_works", {})
+        object.__setattr__(self, "_entries", {})
         object.__setattr__(self, "_zero_tau", np.zeros(self.robot.n_joints))
         object.__setattr__(self, "_zero_vc", np.zeros(3))
         tb = self.thrusters
@@ -142,6 +150,23 @@ class Plant:
             w = self._works[key] = kernel.make_work(self._chain)
         return w
 
+    def _entry(self, fn, args):
+        """The compiled entry point of the kernel function ``fn`` for these argument types
+        (compiled or loaded from numba's cache on first use). Calling it skips the dispatcher's
+        type resolution, about 6 us per call with the chain and workspace namedtuples, so the
+        callers pass arguments of exactly the first call's types: 1-D float64 C arrays of
+        checked shapes, a float, an int and the plant's own tuples."""
+        ep = self._entries.get(fn)
+        if ep is None:
+            ep = self._entries[fn] = fn.compile(tuple(numba.typeof(a) for a in args))
+        return ep
+
+    def _vector(self, name: str, v, n: int) -> np.ndarray:
+        a = np.ascontiguousarray(v, dtype=float)
+        if a.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+        return a
+
     def initial_state(self, q: np.ndarray, zeta: np.ndarray | None = None, t: float = 0.0) -> State:
         q = np.asarray(q, float).copy()
         require_finite("initial configuration q", q)
@@ -163,16 +188,19 @@ class Plant:
         """Advance one step. thrust_cmd (r,) N, tau_joint (n_joints,) N m, v_c_n (3,) m/s NED.
 
         Raises NonFiniteError naming the input or the state that became non-finite."""
-        T_cmd = np.asarray(thrust_cmd, float)  # saturated and failure-masked in the kernel
-        tau = self._zero_tau if tau_joint is None else np.asarray(tau_joint, float)
-        vc = self._zero_vc if v_c_n is None else np.asarray(v_c_n, float)
-        q1, z1, O1 = np.empty_like(state.q), np.empty_like(state.zeta), np.empty_like(state.Omega)
-        kernel.plant_step_into(
-            state.q, state.zeta, state.Omega, T_cmd, tau, vc, self.dt, self.substeps,
-            self._kernel_thrusters, self._chain, self.kernel_work(), q1, z1, O1,
-        )
-        # one finiteness check on the result; name the culprit only when it fails
-        if not math.isfinite(q1.sum() + z1.sum() + O1.sum()):
+        r, nv = self.thrusters.n, self.robot.nv
+        T_cmd = self._vector("thrust command", thrust_cmd, r)  # saturated and failure-masked in the kernel
+        tau = self._zero_tau if tau_joint is None else self._vector("joint torque command", tau_joint, nv - 6)
+        vc = self._zero_vc if v_c_n is None else self._vector("ocean current", v_c_n, 3)
+        q0 = self._vector("configuration q", state.q, nv + 1)
+        z0 = self._vector("velocity zeta", state.zeta, nv)
+        O0 = self._vector("shaft speeds Omega", state.Omega, r)
+        q1, z1, O1 = np.empty(nv + 1), np.empty(nv), np.empty(r)
+        args = (q0, z0, O0, T_cmd, tau, vc, float(self.dt), int(self.substeps), self._kernel_thrusters, self._chain,
+                self.kernel_work(), q1, z1, O1)
+        finite = self._entry(kernel.plant_step_into, args)(*args)
+        # name the culprit only when the result is not finite
+        if not finite:
             for name, v in (("thrust command", thrust_cmd), ("joint torque command", tau), ("ocean current", vc)):
                 require_finite(name, v)
             raise NonFiniteError("state", f"integration diverged at t = {state.t + self.dt:.3f} s")
@@ -181,7 +209,7 @@ class Plant:
     def control_terms(self, q: np.ndarray, nu_cmd: np.ndarray):
         """(M6 (6,6), tau_ff (6,), B6 (6,r)) at q for a controller; see kernel.control_terms."""
         M6, tau_ff, B6 = np.empty((6, 6)), np.empty(6), np.empty((6, self.thrusters.n))
-        kernel.control_terms_into(
-            np.asarray(q, float), np.asarray(nu_cmd, float), self._chain, self.kernel_work(), M6, tau_ff, B6
-        )
+        args = (self._vector("configuration q", q, self.robot.nq), self._vector("nu_cmd", nu_cmd, 6), self._chain,
+                self.kernel_work(), M6, tau_ff, B6)
+        self._entry(kernel.control_terms_into, args)(*args)
         return M6, tau_ff, B6
