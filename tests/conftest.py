@@ -63,8 +63,11 @@ def _warm_compiled_code() -> None:
 def pytest_configure(config):
     """The numba warm-up (``_warm_compiled_code``) in the process that starts the tests (the
     pytest-xdist controller, before its workers start), when a module with numba code changed
-    since the last warm-up (always on a fresh checkout or without pytest's cache)."""
+    since the last warm-up (always on a fresh checkout or without pytest's cache). Not in one
+    process (-n 0: each test compiles what it needs, once) nor with SEASNAKE_NO_WARMUP=1."""
     if hasattr(config, "workerinput") or config.option.collectonly or config.option.help:
+        return
+    if not getattr(config.option, "numprocesses", None) or os.environ.get("SEASNAKE_NO_WARMUP") == "1":
         return
     cache = getattr(config, "cache", None)
     sources = _numba_sources()
