@@ -272,7 +272,7 @@ def test_bad_missions_name_the_field_and_change_nothing(client):
 
 
 def test_cancel_a_running_run_and_health_answers_while_it_simulates(client):
-    m = add_mission(client, joystick_yaml(600.0, "long"))
+    m = add_mission(client, joystick_yaml(3600.0, "long"))
     rid = client.post("/api/runs", json={"mission_id": m["id"]}).json()["id"]
     wait_run(client, rid, simulating)
     # the simulation runs in another process: the API is not held up by it
@@ -292,7 +292,7 @@ def test_cancel_a_running_run_and_health_answers_while_it_simulates(client):
     run = wait_run(client, rid, done, 30.0)
     assert run["status"] == "cancelled" and "recording.npz" in run["files"]
     pb = client.get(f"/api/runs/{rid}/recording?columns=t").json()
-    assert running["sim_time_s"] - 0.5 <= pb["data"]["t"][-1] < 600.0
+    assert running["sim_time_s"] - 0.5 <= pb["data"]["t"][-1] < 3600.0
     again = client.post(f"/api/runs/{rid}/cancel")
     assert again.status_code == 409 and "cancelled" in again.json()["detail"]["message"]
 
@@ -305,7 +305,7 @@ def test_restart_finds_everything_and_shows_the_stopped_run_interrupted(data):
         first = wait_run(c, rid, done)
         assert first["status"] == "completed"
         assert {"track.png", "errors.png"} <= set(first["files"])
-        long_m = add_mission(c, joystick_yaml(600.0, "long"))
+        long_m = add_mission(c, joystick_yaml(3600.0, "long"))
         lid = c.post("/api/runs", json={"mission_id": long_m["id"]}).json()["id"]
         wait_run(c, lid, simulating)
         counts = {k: len(c.get(f"/api/{k}").json()) for k in ("terrains", "missions", "runs")}
