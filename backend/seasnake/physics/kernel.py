@@ -1114,6 +1114,33 @@ def _shaft_rate(Omega, thrust_cmd, alive, model_id, tau, alpha, beta, ct, out):
 
 
 @njit(**_FAST)
+def _shaft_input_into(thrust_cmd, alive, model_id, alpha, beta, ct, out):
+    """The part of ``_shaft_rate`` held over a step (it depends on the held command only):
+    model 0 the set-point speed sign(T) sqrt(|T| / C_t), model 1 beta u with
+    u = alpha T / (beta C_t); 0 for dead thrusters. ``out`` may be ``thrust_cmd``."""
+    for k in range(thrust_cmd.shape[0]):
+        if not alive[k]:
+            out[k] = 0.0
+        elif model_id == 1:
+            u = alpha * thrust_cmd[k] / (beta * ct)
+            out[k] = beta * u
+        else:
+            out[k] = np.sign(thrust_cmd[k]) * np.sqrt(abs(thrust_cmd[k]) / ct)
+
+
+@njit(**_FAST)
+def _shaft_rate_held(Omega, x, alive, model_id, tau, alpha, out):
+    """``_shaft_rate`` from the held part x of ``_shaft_input_into`` (same arithmetic)."""
+    for k in range(Omega.shape[0]):
+        if not alive[k]:
+            out[k] = 0.0
+        elif model_id == 1:
+            out[k] = x[k] - alpha * Omega[k] * abs(Omega[k])
+        else:
+            out[k] = (x[k] - Omega[k]) / tau
+
+
+@njit(**_FAST)
 def _thrust(Omega, alive, ct, out):
     for k in range(Omega.shape[0]):
         out[k] = ct * Omega[k] * abs(Omega[k]) if alive[k] else 0.0
@@ -1159,6 +1186,7 @@ def rk4_step_into(q0, zeta0, Omega0, thrust_req, tau_joint, v_c_n, h, th, ch, w,
     Tcmd, kD, kz, kO, delta, q, z, Om, T = w.Tcmd, w.kD, w.kz, w.kO, w.delta, w.qs, w.zs, w.Os, w.T
     for k in range(nr):
         Tcmd[k] = min(max(thrust_req[k], th.u_min[k]), th.u_max[k]) if alive[k] else 0.0
+    _shaft_input_into(Tcmd, alive, th.model_id, th.alpha, th.beta, th.ct, Tcmd)  # once per step, not per stage
     for st in range(4):
         if st == 0:
             for i in range(nv):
@@ -1179,7 +1207,7 @@ def rk4_step_into(q0, zeta0, Omega0, thrust_req, tau_joint, v_c_n, h, th, ch, w,
         _thrust(Om, alive, th.ct, T)
         eval_into(q, z, T, tau_joint, v_c_n, True, ch, w, kz[st])
         _chart_rate_R(w.Rw, delta, z, kD[st])
-        _shaft_rate(Om, Tcmd, alive, th.model_id, th.tau, th.alpha, th.beta, th.ct, kO[st])
+        _shaft_rate_held(Om, Tcmd, alive, th.model_id, th.tau, th.alpha, kO[st])
     s = h / 6.0
     for i in range(nv):
         delta[i] = s * (kD[0, i] + 2.0 * kD[1, i] + 2.0 * kD[2, i] + kD[3, i])
