@@ -345,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_validate)
     b = sub.add_parser("bench", help="speed figures on this machine (medians)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--only", default=None, help="one group: core, mission, exports, store, collision, planning, coverage, los, camera")
+    b.add_argument("--only", default=None, help="one group: core, kernel, mission, exports, store, collision, planning, coverage, trajectory, los, camera, viewer")
     b.add_argument("--quick", action="store_true", help="a short core run only (for smoke tests)")
     b.set_defaults(func=_bench)
     e = sub.add_parser("envelope", help="flight envelope: highest speed through the water and current held, per direction")

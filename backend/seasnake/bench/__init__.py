@@ -1,6 +1,6 @@
 """``seasnake bench``: speed figures on this machine, as medians over repeated runs.
 
-One module per group under this package (``core``, ``mission``, ``exports``, ``store``,
+One module per group under this package (``core``, ``kernel``, ``mission``, ``exports``, ``store``,
 ``planning``, ``viewer``; ``world`` holds the ``collision``, ``coverage`` and ``trajectory``
 groups); the LOS and camera figures come from the bench functions their own modules keep
 (``guidance.los``, ``guidance.camera``). Every group returns a flat dict of floats; ``run``
@@ -28,10 +28,11 @@ def machine() -> dict:
 def _world_benches() -> dict[str, Callable[[], dict[str, float]]]:
     """The groups after ``core``, in the order ``run`` times them (imported late: each pulls in
     its part of the package)."""
-    from seasnake.bench import exports, mission, planning, store, viewer, world
+    from seasnake.bench import exports, kernel, mission, planning, store, viewer, world
     from seasnake.guidance import camera, los
 
     return {
+        "kernel": kernel.bench,
         "mission": mission.bench,
         "exports": exports.bench,
         "store": store.bench,

@@ -2,8 +2,7 @@
 its configuration and velocity passes, the RK4 control step with and without the controller's
 terms shared, timed inside numba loops, next to ``pin.aba`` and ``Plant.step`` from Python on
 the same model. Timed on the calling thread's CPU clock (least of the repeats), so that other
-processes on the machine inflate the figures little. Not registered in ``bench.run`` yet:
-``python -c "from seasnake.bench import kernel; print(kernel.bench())"``."""
+processes on the machine inflate the figures little. ``seasnake bench --only kernel``."""
 
 from __future__ import annotations
 
