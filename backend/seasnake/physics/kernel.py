@@ -1072,34 +1072,6 @@ def chart_point(q0, delta, out):
 
 
 @njit(**_FAST)
-def _chart_rate(q, delta, zeta, out):
-    """out (nv,) = d delta / dt for body velocity zeta at chart point delta (q = q0 (+) delta)."""
-    R = _quat_xyzw_to_R(q[3], q[4], q[5], q[6])
-    for i in range(3):
-        out[i] = R[i, 0] * zeta[0] + R[i, 1] * zeta[1] + R[i, 2] * zeta[2]
-    p0, p1, p2 = delta[3], delta[4], delta[5]
-    w0, w1, w2 = zeta[3], zeta[4], zeta[5]
-    th2 = p0 * p0 + p1 * p1 + p2 * p2
-    # Jr^-1(phi) w = w + 1/2 phi x w + k phi x (phi x w)
-    if th2 < 1e-10:
-        k = 1.0 / 12.0
-    else:
-        th = np.sqrt(th2)
-        k = 1.0 / th2 - (1.0 + np.cos(th)) / (2.0 * th * np.sin(th))
-    c0 = p1 * w2 - p2 * w1
-    c1 = p2 * w0 - p0 * w2
-    c2 = p0 * w1 - p1 * w0
-    d0 = p1 * c2 - p2 * c1
-    d1 = p2 * c0 - p0 * c2
-    d2 = p0 * c1 - p1 * c0
-    out[3] = w0 + 0.5 * c0 + k * d0
-    out[4] = w1 + 0.5 * c1 + k * d1
-    out[5] = w2 + 0.5 * c2 + k * d2
-    for j in range(6, zeta.shape[0]):
-        out[j] = zeta[j]
-
-
-@njit(**_FAST)
 def _shaft_rate(Omega, thrust_cmd, alive, model_id, tau, alpha, beta, ct, out):
     """Thruster shaft acceleration (see physics.thrusters): model 0 first-order, 1 Yoerger."""
     for k in range(Omega.shape[0]):
@@ -1148,12 +1120,14 @@ def _thrust(Omega, alive, ct, out):
 
 @njit(**_FAST)
 def _chart_rate_R(R, delta, zeta, out):
-    """``_chart_rate`` with the rotation R of the stage point given."""
+    """out (nv,) = d delta / dt for body velocity zeta at chart point delta, with R (3, 3) the
+    rotation of the stage point q = q0 (+) delta."""
     for i in range(3):
         out[i] = R[i, 0] * zeta[0] + R[i, 1] * zeta[1] + R[i, 2] * zeta[2]
     p0, p1, p2 = delta[3], delta[4], delta[5]
     w0, w1, w2 = zeta[3], zeta[4], zeta[5]
     th2 = p0 * p0 + p1 * p1 + p2 * p2
+    # Jr^-1(phi) w = w + 1/2 phi x w + k phi x (phi x w)
     if th2 < 1e-10:
         k = 1.0 / 12.0
     else:
@@ -1170,6 +1144,13 @@ def _chart_rate_R(R, delta, zeta, out):
     out[5] = w2 + 0.5 * c2 + k * d2
     for j in range(6, zeta.shape[0]):
         out[j] = zeta[j]
+
+
+@njit(cache=True)
+def _chart_rate(q, delta, zeta, out):
+    """out (nv,) = d delta / dt for body velocity zeta at chart point delta (q = q0 (+) delta):
+    ``_chart_rate_R`` with the rotation formed from q (for tests and one-off calls)."""
+    _chart_rate_R(_quat_xyzw_to_R(q[3], q[4], q[5], q[6]), delta, zeta, out)
 
 
 @njit(**_FAST)

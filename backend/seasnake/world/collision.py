@@ -346,13 +346,7 @@ class TerrainCollider:
         d, i, result = best
         if d <= CULL_MARGIN_M:  # touching or about to: the exhaustive path decides
             return self._clearance_all(tfs)
-        return Clearance(
-            distance_m=float(d),
-            link=i,
-            point_robot_m=np.array(result.getNearestPoint1(), dtype=float),
-            point_terrain_m=np.array(result.getNearestPoint2(), dtype=float),
-            penetrating=False,
-        )
+        return _separated(d, i, result)
 
     def _clearance_all(self, tfs: list[coal.Transform3s]) -> Clearance:
         """Every capsule: a collide test each, then contacts or the exact distance each."""
@@ -366,13 +360,7 @@ class TerrainCollider:
             if best is None or d < best[0]:
                 best = (d, i, result)
         d, i, result = best
-        return Clearance(
-            distance_m=float(d),
-            link=i,
-            point_robot_m=np.array(result.getNearestPoint1(), dtype=float),
-            point_terrain_m=np.array(result.getNearestPoint2(), dtype=float),
-            penetrating=False,
-        )
+        return _separated(d, i, result)
 
     def _penetration(self, links: list[int], tfs: list[coal.Transform3s]) -> Clearance:
         contacts: list[Contact] = []
@@ -399,6 +387,17 @@ class TerrainCollider:
         )
 
 
+def _separated(d: float, link: int, result: "coal.DistanceResult") -> Clearance:
+    """The clearance of a robot apart from the terrain: distance d (m) from capsule ``link``."""
+    return Clearance(
+        distance_m=float(d),
+        link=link,
+        point_robot_m=np.array(result.getNearestPoint1(), dtype=float),
+        point_terrain_m=np.array(result.getNearestPoint2(), dtype=float),
+        penetrating=False,
+    )
+
+
 # -- test and bench meshes ------------------------------------------------------------------
 def rough_wall(n_triangles: int = 1_000_000, width_m: float = 100.0, height_m: float = 50.0,
                roughness_m: float = 0.3, seed: int = 0) -> trimesh.Trimesh:
@@ -416,3 +415,4 @@ def rough_wall(n_triangles: int = 1_000_000, width_m: float = 100.0, height_m: f
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     faces = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return trimesh.Trimesh(vertices, faces, process=False)
+
