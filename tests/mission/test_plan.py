@@ -1,5 +1,6 @@
 """Planning: typed plans per segment kind, with what each flight needs computed up front."""
 
+import numpy as np
 import pytest
 
 from seasnake.mission.plan import PipelinePlan, WaypointsPlan, plan_mission
@@ -24,9 +25,25 @@ def test_a_one_pass_pipeline_plans_the_first_pass_only(robot, pipeline):
     assert isinstance(one.plan.ref, UTurnFirstPass)
     assert one.duration_s == pytest.approx(two.plan.ref.pass_s) and two.duration_s == pytest.approx(two.plan.ref.duration_s)
     assert len(one.plan.target) == len(two.plan.target) > 0  # the upper half of the tube
-    # the pipe end where the pass stops (one pass) or its start again (two)
-    assert one.end_pose[:3] == pytest.approx(one.plan.ref.at(one.duration_s)[0])
-    assert two.end_pose[:3] == pytest.approx(two.plan.ref.at(0.0)[0])
+    # the HEAD where the pass stops (one pass) or at its start again (two): the reference moves
+    # link 3, the head is carried from it by the plan's shape (a transit after starts there)
+    for ps in (one, two):
+        p_L = ps.plan.ref.at(ps.duration_s)[0]
+        head = _head_from_link3(robot, ps.plan.shape, ps.plan.ref.attitude(ps.duration_s), p_L)
+        assert ps.end_pose[:3] == pytest.approx(head, abs=1e-9)
+        assert np.linalg.norm(ps.end_pose[:3] - p_L) > 1.0  # not the control link's point
+    assert two.plan.ref.at(two.duration_s)[0] == pytest.approx(two.plan.ref.at(0.0)[0])
+
+
+def _head_from_link3(robot, shape, R_WL, p_WL):
+    """The head frame's position when link 3 sits at (R_WL, p_WL), by forward kinematics."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(q_joints=np.asarray(shape, float)))
+    X_WH0, X_WL0 = data.oMf[robot.link_frame_ids[0]], data.oMf[robot.link_frame_ids[2]]
+    X_WH = pin.SE3(np.asarray(R_WL, float), np.asarray(p_WL, float)) * X_WL0.actInv(X_WH0)
+    return X_WH.translation
 
 
 def test_a_waypoints_plan_holds_its_checked_path_and_budget(robot):

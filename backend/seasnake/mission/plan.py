@@ -319,7 +319,18 @@ def _plan_pipeline(a: _Ask):
     if not seg.two_passes:
         ref = ref.first_pass()
     plan = PipelinePlan(ref, shape, centre, upper_half_faces(world.mesh, side.as_dict()))
-    return ref.duration_s, track, plan, _pose_at_end(ref.at(ref.duration_s)[0])
+    return ref.duration_s, track, plan, _pose_at_end(_pipeline_head_end(robot, shape, ref))
+
+
+def _pipeline_head_end(robot: RobotModel, shape: np.ndarray, ref) -> np.ndarray:
+    """(3,) the head's position where the pipeline reference ends: the reference moves the
+    control link (link 3), the head is carried from it by the plan's shape,
+    p_WH = p_WL + R_WL (X_HL^-1).translation, R_WL the reference's attitude."""
+    from seasnake.control.envelope import link_in_head
+
+    X_LH = link_in_head(robot, np.asarray(shape, float), link=3).inverse()
+    t = ref.duration_s
+    return np.asarray(ref.at(t)[0], float) + np.asarray(ref.attitude(t), float) @ X_LH.translation
 
 
 PLANNERS: dict[str, Callable[[_Ask], tuple]] = {
