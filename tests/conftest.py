@@ -44,7 +44,8 @@ def _numba_sources() -> dict[str, list[float]]:
 def _warm_compiled_code() -> None:
     """Compile the numba code once, in this process, before any test: short runs of the
     joystick, waypoint and wall-mapping loops through the runner (the kernel, the engine with
-    its laws, the allocation, the inspection law); numba caches them under __pycache__. Without
+    its laws, the allocation, the inspection law); numba caches them in seasnake.JIT_CACHE_DIR
+    (one folder per version of the compiled source, see seasnake.jit_cache). Without
     it, on a fresh checkout each pytest-xdist worker and each run child the server tests start
     (every one a new process) compiles the same code at once, a minute or more of CPU each on
     this 2-core machine, and runs time out. What is not reached here compiles at first use."""
@@ -69,9 +70,15 @@ def pytest_configure(config):
         return
     if not getattr(config.option, "numprocesses", None) or os.environ.get("SEASNAKE_NO_WARMUP") == "1":
         return
+    import seasnake
+
     cache = getattr(config, "cache", None)
-    sources = _numba_sources()
-    if cache is not None and cache.get(_NUMBA_STAMP, None) == sources:
+    folder = seasnake.JIT_CACHE_DIR
+    sources = {"cache_dir": str(folder), "sources": _numba_sources()}
+    # skipped only while the cache folder still holds compiled code (a wiped ~/.cache, another
+    # NUMBA_CACHE_DIR or a pruned folder leaves the stamp matching but nothing compiled)
+    warm = folder is not None and any(Path(folder).rglob("*.nbi"))
+    if cache is not None and warm and cache.get(_NUMBA_STAMP, None) == sources:
         return
     try:
         _warm_compiled_code()

@@ -1072,22 +1072,8 @@ def chart_point(q0, delta, out):
 
 
 @njit(**_FAST)
-def _shaft_rate(Omega, thrust_cmd, alive, model_id, tau, alpha, beta, ct, out):
-    """Thruster shaft acceleration (see physics.thrusters): model 0 first-order, 1 Yoerger."""
-    for k in range(Omega.shape[0]):
-        if not alive[k]:
-            out[k] = 0.0
-        elif model_id == 1:
-            u = alpha * thrust_cmd[k] / (beta * ct)
-            out[k] = beta * u - alpha * Omega[k] * abs(Omega[k])
-        else:
-            target = np.sign(thrust_cmd[k]) * np.sqrt(abs(thrust_cmd[k]) / ct)
-            out[k] = (target - Omega[k]) / tau
-
-
-@njit(**_FAST)
 def _shaft_input_into(thrust_cmd, alive, model_id, alpha, beta, ct, out):
-    """The part of ``_shaft_rate`` held over a step (it depends on the held command only):
+    """The part of the shaft acceleration held over a step (it depends on the held command only):
     model 0 the set-point speed sign(T) sqrt(|T| / C_t), model 1 beta u with
     u = alpha T / (beta C_t); 0 for dead thrusters. ``out`` may be ``thrust_cmd``."""
     for k in range(thrust_cmd.shape[0]):
@@ -1102,7 +1088,7 @@ def _shaft_input_into(thrust_cmd, alive, model_id, alpha, beta, ct, out):
 
 @njit(**_FAST)
 def _shaft_rate_held(Omega, x, alive, model_id, tau, alpha, out):
-    """``_shaft_rate`` from the held part x of ``_shaft_input_into`` (same arithmetic)."""
+    """Shaft acceleration (r,) rad/s^2 from the held part x of ``_shaft_input_into``."""
     for k in range(Omega.shape[0]):
         if not alive[k]:
             out[k] = 0.0
@@ -1110,6 +1096,15 @@ def _shaft_rate_held(Omega, x, alive, model_id, tau, alpha, out):
             out[k] = x[k] - alpha * Omega[k] * abs(Omega[k])
         else:
             out[k] = (x[k] - Omega[k]) / tau
+
+
+@njit(cache=True)
+def _shaft_rate(Omega, thrust_cmd, alive, model_id, tau, alpha, beta, ct, out):
+    """Thruster shaft acceleration (r,) rad/s^2 (see physics.thrusters): model 0 first-order,
+    1 Yoerger; the held part and the rate as the RK4 step forms them (for tests and one-off calls)."""
+    x = np.empty(thrust_cmd.shape[0])
+    _shaft_input_into(thrust_cmd, alive, model_id, alpha, beta, ct, x)
+    _shaft_rate_held(Omega, x, alive, model_id, tau, alpha, out)
 
 
 @njit(**_FAST)
