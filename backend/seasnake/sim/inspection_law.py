@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from seasnake.control.compiled import R_to_quat_nb, pose_pid_nb
-from seasnake.physics.kernel import _quat_xyzw_to_R, control_terms
+from seasnake.physics.kernel import _legacy_chain, _new_work, _quat_xyzw_to_R, control_terms, control_terms_into
 
 # head-attitude modes of the target (InspectionSettings): the control link's rotation given
 # (attitude_ref), the control link along the wall, the head facing the camera axis
@@ -381,14 +381,15 @@ def head_target_into(
 def control_point(
     q, zeta, p_ref, v_ref, axis_ref, R_att, rate,
     mode, track_link, wall_valid, n_wall, wall_offset, standoff, R_HF_d, p_HF_d, cam_offset,
-    ctrl_body, R_JL, p_JL, chain,
+    ctrl_body, R_JL, p_JL, ch, w,
     e_F, nu_F, nu_F_d, Ad_HF,
 ):
     """The control link's pose error and twists at one step (sim.inspection before the PID).
 
     Fills e_F (6,) pose error, nu_F (6,) its twist, nu_F_d (6,) the desired twist (reference
     velocity v_ref * rate), Ad_HF (6,6) twist map control link -> head; returns (M6 (6,6),
-    tau_ff (6,) at the head's desired twist, B6 (6,r), ok). The SE3 algebra as Pinocchio's,
+    tau_ff (6,) at the head's desired twist, B6 (6,r), ok). ch, w: ``kernel.KernelChain`` and a
+    ``kernel.KernelWork`` (left with M(q) and the poses at q). The SE3 algebra as Pinocchio's,
     the matrix products as numpy's: the Python loop's results, bit for bit."""
     p_WH_d = np.empty(3)
     quat_d = np.empty(4)
@@ -402,7 +403,7 @@ def control_point(
         R_HF[:, :] = R_HF_d
         p_HF[:] = p_HF_d
     else:
-        link_in_head_into(q, chain[0], chain[1], chain[2], chain[3], ctrl_body, R_JL, p_JL, R_HF, p_HF)
+        link_in_head_into(q, ch.parent, ch.E, ch.r, ch.axis, ctrl_body, R_JL, p_JL, R_HF, p_HF)
     R_WH = np.empty((3, 3))
     head_pose_into(q, R_WH)
     R_WH_d = _quat_xyzw_to_R(quat_d[1], quat_d[2], quat_d[3], quat_d[0])
@@ -424,7 +425,10 @@ def control_point(
         v_d[i] = v_ref[i] * rate
     nu_F_d[:3] = np.dot(np.ascontiguousarray(R_WF_d.T), v_d)
     nu_F_d[3:] = 0.0
-    M6, tau_ff, B6 = control_terms(q, np.dot(Ad_HF, nu_F_d), *chain)
+    M6 = np.empty((6, 6))
+    tau_ff = np.empty(6)
+    B6 = np.empty((6, ch.thr_link.shape[0]))
+    control_terms_into(q, np.dot(Ad_HF, nu_F_d), ch, w, M6, tau_ff, B6)
     quat_F = np.empty(4)
     quat_F_d = np.empty(4)
     R_to_quat_nb(R_WF, quat_F)
@@ -488,7 +492,21 @@ def _reference(p, t_ref, P, V, R):
 
 
 @njit(cache=True)
+def _chain_work(chain, q):
+    """KernelChain and a fresh KernelWork from the allocating kernel API's arrays."""
+    ch = _legacy_chain(*chain)
+    return ch, _new_work(chain[0].shape[0], q.shape[0] - 1, chain[4].shape[0], chain[9].shape[2])
+
+
+@njit(cache=True)
 def inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF):
+    """inspection_terms_into with the allocating kernel API's arrays (``Plant._args``)."""
+    ch, w = _chain_work(chain, q)
+    return inspection_terms_into(p, x, q, zeta, ch, w, e_F, nu_F, nu_F_d, Ad_HF)
+
+
+@njit(cache=True)
+def inspection_terms_into(p, x, q, zeta, ch, w, e_F, nu_F, nu_F_d, Ad_HF):
     """control_point at the law's pattern clock x[0] and velocity scale x[2]: (M6, tau_ff, B6,
     event) with event EVENT_NONE or why Python is needed first (nothing computed then)."""
     flags, wall, fr = p[P_FLAGS], p[P_WALL], p[P_FRAMES]
@@ -500,7 +518,7 @@ def inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF):
     M6, tau_ff, B6, ok = control_point(
         q, zeta, P, V, p[P_EXT][7:10], R, x[2], int(flags[F_MODE]), flags[F_TRACK_LINK] != 0.0,
         flags[F_WALL_VALID] != 0.0, wall[3:6], wall[0], wall[1], fr[0:9].reshape((3, 3)), fr[9:12], fr[12:15],
-        int(flags[F_CTRL_BODY]), fr[15:24].reshape((3, 3)), fr[24:27], chain, e_F, nu_F, nu_F_d, Ad_HF,
+        int(flags[F_CTRL_BODY]), fr[15:24].reshape((3, 3)), fr[24:27], ch, w, e_F, nu_F, nu_F_d, Ad_HF,
     )
     if not ok:
         return M6, tau_ff, B6, EVENT_VERTICAL_AXIS
@@ -511,6 +529,13 @@ def inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF):
 
 @njit(cache=True)
 def inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row):
+    """inspection_law_into with the allocating kernel API's arrays (``Plant._args``)."""
+    ch, w = _chain_work(chain, q)
+    return inspection_law_into(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
+
+
+@njit(cache=True)
+def inspection_law_into(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row):
     """The inspection controller's law for sim.engine (protocol in its docstring); p as the
     P_* indices above (flags (7,) F_*, geo [speed m/s, turn s, window (s or m), t_cap s],
     the trajectory's points (K*3) and arc lengths (K,), a body track's offset (3), P_EXT,
@@ -525,7 +550,7 @@ def inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, r
     nu_F = np.empty(6)
     nu_F_d = np.empty(6)
     Ad_HF = np.empty((6, 6))
-    M6, tau_ff, B, event = inspection_terms(p, x, q, zeta, chain, e_F, nu_F, nu_F_d, Ad_HF)
+    M6, tau_ff, B, event = inspection_terms_into(p, x, q, zeta, ch, w, e_F, nu_F, nu_F_d, Ad_HF)
     if event != EVENT_NONE:
         p[P_FLAGS][F_EVENT] = event
         return 2

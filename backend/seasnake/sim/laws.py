@@ -38,7 +38,7 @@ from seasnake.control.speed import SpeedGains, attainable_command, drag_exponent
 from seasnake.guidance.los import LOSParams, WaypointPath, los_arrays, los_step_nb
 from seasnake.physics import kernel
 from seasnake.physics.simulator import Plant, State
-from seasnake.sim.inspection_law import inspection_law
+from seasnake.sim.inspection_law import inspection_law_into
 
 RESATURATE_RAD = 0.02
 """A joint move (rad) since the last saturation that makes the joystick law recompute it."""
@@ -253,5 +253,5 @@ def law_step(law_id, p, x, q, zeta, v_c_prev_n, t, dt, chain, ch, w, nu_cmd, tau
     if law_id == PATH:
         return path_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
     if law_id == INSPECTION:
-        return inspection_law(p, x, q, zeta, v_c_prev_n, t, dt, chain, nu_cmd, tau_c, B6, row)
+        return inspection_law_into(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
     return station_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
