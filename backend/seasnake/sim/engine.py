@@ -230,9 +230,9 @@ def _loop(
             status[1] = _DONE
             return
         status[2] = 1  # integrating: an exception now is a failed step
-        kernel.plant_step_into(q, zeta, Omega, u, tau_j, vc, dt, nsub, th, ch, w, q1, z1, O1)
+        finite = kernel.plant_step_into(q, zeta, Omega, u, tau_j, vc, dt, nsub, th, ch, w, q1, z1, O1)
         status[2] = 0
-        if not np.isfinite(q1.sum() + z1.sum() + O1.sum()):
+        if not finite:
             status[0] = i + 1
             status[1] = _STEP_FAILED
             return
