@@ -433,7 +433,10 @@ def simulate(
             finished = True
             break
         if code == _LAW_EVENT:
-            controller.on_event(state_now(), float(clock[0] - t0))
+            # the state the law saw: with an estimator the law compares the estimate (e.g. the
+            # joints a saturation was computed at), so the event must be answered at it too
+            seen = state_now() if estimator is None else State(float(clock[0]), q_hat.copy(), zeta_hat.copy(), Omega.copy())
+            controller.on_event(seen, float(clock[0] - t0))
         elif code == _GUARD:
             stop_reason = (guard.check(state_now()) or "diverged") if guard else "diverged"
             break
