@@ -251,3 +251,37 @@ def test_shape_schedule_from_changes_takes_the_last_change_at_or_before_t(robot)
     np.testing.assert_array_equal(s.shifted(15.0)(5.0), a + 0.1)
     with pytest.raises(Exception, match="desired joint angles"):
         ShapeSchedule.from_changes(a, [(1.0, np.full_like(a, np.nan))])
+
+
+def test_saturation_events_read_the_estimate_the_law_compares(robot, plant):
+    """saturate=True with an estimator 0.05 rad off in every joint: the law compares the
+    ESTIMATED joints with those the saturation was computed at, so on_event gets the estimate
+    (given the truth, the row would ask again forever); the run finishes with every row."""
+
+    class JointBias:
+        def update(self, t, name, value):
+            pass
+
+        def estimate(self, state):
+            q = state.q.copy()
+            q[7:] += 0.05
+            return q, state.zeta
+
+    ctrl = JoystickController(plant, SCHEDULE, saturate=True)
+    state0 = plant.initial_state(robot.configuration(q_joints=robot.straight()))
+    tr = simulate(plant, ctrl, 3.0, state0=state0, estimator=JointBias())
+    assert tr.stop_reason is None and len(tr.t) == round(3.0 / plant.dt) + 1
+    assert ctrl.params[6][0] >= 0  # a saturation was computed
+
+
+def test_no_monitor_sample_at_a_row_the_guard_refuses(robot, plant):
+    """A guard without poll and a start spinning at 25 rad/s: the divergence check runs before
+    the monitors, so no row and no monitor sample."""
+    ctrl = JoystickController(plant, (), saturate=False)
+    zeta = np.zeros(robot.nv)
+    zeta[5] = 25.0
+    state0 = plant.initial_state(robot.configuration(), zeta)
+    guard = LoopGuard()
+    tr = simulate(plant, ctrl, 2.0, state0=state0, guard=guard, monitors=(EveryStep(0.1),))
+    assert len(tr.t) == 0 and tr.stop_reason == guard.check(state0)
+    assert len(tr.monitors["speed"].t) == 0

@@ -384,6 +384,12 @@ def simulate(
             if stop_reason is not None:
                 break
             skip_guard = i
+        if (not polled and guard_every > 0 and i % guard_every == 0 and i > done_row
+                and any(i % every == 0 for _, every, _ in periodic)
+                and _diverged(q, zeta, guard.max_speed_m_s, guard.max_rate_rad_s)):
+            # the compiled loop would refuse this row: stop before sampling it
+            stop_reason = guard.check(state_now()) or "diverged"
+            break
         for obj, every, kind in periodic if i > done_row else ():
             if i % every == 0:
                 at_event = True
