@@ -371,7 +371,7 @@ def run_inspection(
         # pattern speed (attainable share of the feed-forward wrench)
         B6, e_F, nu_F_d, Ad_HF = ctrl.terms(st, chain)
         if np.any(nu_F_d):
-            rate = float(ctrl.x[1])
+            rate = float(ctrl.x[2])
             ff_nom = law.governor_terms(st.q, B6, nu_F_d, Ad_HF, rate, chain)
             rate = min(1.0, settings.governor_margin * attainable_scale(B6, ff_nom, u_max, alive, weights, u_min=u_min))
             # and wait for the robot when it falls behind (e.g. against a current the model
