@@ -184,11 +184,11 @@ def station_law(p, x, q, zeta, v_c_prev_n, t, dt, ch, w, nu_cmd, tau_c, B6, row)
     R0 = w.Rw
     R_WF = R0 @ R_HF
     p_WF = q[:3] + R0 @ p_HF
-    v, w = zeta[:3], zeta[3:6]
-    wxp = np.array([w[1] * p_HF[2] - w[2] * p_HF[1], w[2] * p_HF[0] - w[0] * p_HF[2], w[0] * p_HF[1] - w[1] * p_HF[0]])
+    v, om = zeta[:3], zeta[3:6]
+    wxp = np.array([om[1] * p_HF[2] - om[2] * p_HF[1], om[2] * p_HF[0] - om[0] * p_HF[2], om[0] * p_HF[1] - om[1] * p_HF[0]])
     nu_F = np.empty(6)
     nu_F[:3] = R_HF.T @ (v + wxp)
-    nu_F[3:] = R_HF.T @ w
+    nu_F[3:] = R_HF.T @ om
     quat = np.empty(4)
     R_to_quat_nb(R_WF, quat)
     R = kernel._quat_xyzw_to_R(quat[1], quat[2], quat[3], quat[0])
