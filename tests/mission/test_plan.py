@@ -57,3 +57,23 @@ def test_a_waypoints_plan_holds_its_checked_path_and_budget(robot):
     assert ps.duration_s == pytest.approx(70.0 / 0.5)
     assert ps.plan.budget_s == pytest.approx(3.0 * 70.0 / 0.5 + 60.0)
     assert ps.end_pose.tolist() == pytest.approx([30, 40, 10, 1.5707963, 0.0])  # heading along the last leg
+
+
+@pytest.mark.parametrize("name, field, update", [
+    ("seabed_lawnmower.yaml", "polygon_ne_m", {"polygon_ne_m": [[400.0, 400.0], [430.0, 400.0], [430.0, 420.0], [400.0, 420.0]]}),
+    ("demo_wall_mapping.yaml", "width_m", {"width_m": 0.001}),
+])
+def test_a_pattern_whose_target_has_no_faces_fails_at_planning_naming_the_field(robot, name, field, update, monkeypatch):
+    import seasnake.guidance.patterns as patterns
+    from seasnake.mission.errors import MissionRunError
+
+    # a polygon off the terrain fails in the pattern already ("no seabed below"): the lawnmower's
+    # lines are stubbed so that the target check is what is reached
+    monkeypatch.setattr(patterns, "lawnmower_seabed", lambda *a, **k: np.array([[400.0, 400.0, 10.0], [430.0, 400.0, 10.0]]))
+
+    spec = load_mission(MISSIONS_DIR / name)
+    i = next(k for k, s in enumerate(spec.segments) if field in type(s).model_fields)
+    segs = list(spec.segments)
+    segs[i] = segs[i].model_copy(update=update)
+    with pytest.raises(MissionRunError, match=rf"segments\[{i}\].*{field}.*covers no face"):
+        plan_mission(spec.model_copy(update={"segments": segs}), resolve_terrain(spec, REPO_DIR), robot)

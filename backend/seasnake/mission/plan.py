@@ -236,7 +236,11 @@ def _plan_lawnmower(a: _Ask):
     mesh = world.mesh
     inside = PolyPath(np.asarray(seg.polygon_ne_m, float)).contains_points(mesh.triangles_center[:, :2])
     up = mesh.face_normals[:, 2] < -0.5  # the seabed (facing up), not the flanks of a pipe or rock
-    plan = LawnmowerPlan(W, np.flatnonzero(inside & up), seg.speed_m_s)
+    target = np.flatnonzero(inside & up)
+    if not len(target):
+        raise MissionRunError(f"{a.name}: polygon_ne_m covers no face of the seabed of {world.label or 'the terrain'} "
+                              "(no upward face's centre inside it): nothing to survey")
+    plan = LawnmowerPlan(W, target, seg.speed_m_s)
     return _length(W) / seg.speed_m_s, W, plan, _pose_at_end(W[-1])
 
 
@@ -300,6 +304,9 @@ def _plan_wall(a: _Ask):
         wall.faces.mask(len(mesh.faces)) & (np.abs(c[:, 0] - wall.n_mid_m) <= 0.5 * seg.width_m)
         & (c[:, 2] >= side.top_depth_m + seg.margin_top_m) & (c[:, 2] <= side.seabed_depth_m - seg.margin_bottom_m)
     )
+    if not len(target):
+        raise MissionRunError(f"{a.name}: width_m = {seg.width_m:g} (with margin_top_m, margin_bottom_m) covers no face "
+                              f"of the wall of {world.label or 'the terrain'}: nothing to map")
     plan = WallPlan(W, target, -wall.outward_normal_ned, seg.standoff_m, seg.speed_m_s)
     return _length(W) / seg.speed_m_s, W, plan, _pose_at_end(W[-1])
 
