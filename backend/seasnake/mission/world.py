@@ -36,9 +36,10 @@ class World:
     def collider(self, robot: RobotModel):
         from seasnake.world.collision import TerrainCollider
 
-        if "collider" not in self._cache:
-            self._cache["collider"] = TerrainCollider(robot, self.mesh)
-        return self._cache["collider"]
+        cols = self._cache.setdefault("colliders", {})  # id(robot) -> (robot, collider): the robot kept alive, its id unique
+        if id(robot) not in cols:
+            cols[id(robot)] = (robot, TerrainCollider(robot, self.mesh))
+        return cols[id(robot)][1]
 
     def caster(self):
         from seasnake.world.raycast import RayCaster
