@@ -77,3 +77,13 @@ def test_a_pattern_whose_target_has_no_faces_fails_at_planning_naming_the_field(
     segs[i] = segs[i].model_copy(update=update)
     with pytest.raises(MissionRunError, match=rf"segments\[{i}\].*{field}.*covers no face"):
         plan_mission(spec.model_copy(update={"segments": segs}), resolve_terrain(spec, REPO_DIR), robot)
+
+
+def test_the_world_keeps_one_collider_per_robot(robot, pipeline):
+    from seasnake.robot import build_model, eely500
+
+    _, world = pipeline
+    other = build_model(eely500())
+    col = world.collider(robot)
+    assert world.collider(robot) is col  # cached
+    assert world.collider(other) is not col and world.collider(other) is world.collider(other)
