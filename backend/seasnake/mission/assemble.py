@@ -128,7 +128,7 @@ def assemble(ctx: FlightContext, plan: MissionPlan, flight: Flight, wall_s: floa
     spec = ctx.spec
     meta = {
         "mission": spec.name, "seed": spec.seed, "status": str(status), "reason": reason, "last_good_time_s": last_good,
-        "robot": ctx.robot.spec.name if hasattr(ctx.robot.spec, "name") else "EELY500",
+        "robot": ctx.robot.spec.name,
         "terrain": ctx.world.label or spec.terrain, "failed_thrusters": list(spec.failed_thrusters),
         "control_period_s": dt, "record_period_s": every * dt,
         "segments": [{"index": ps.index, "type": ps.kind, "name": ps.name, "planned_duration_s": ps.duration_s} for ps in plan.segments],
