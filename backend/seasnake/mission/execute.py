@@ -11,12 +11,11 @@ Planning errors are raised before anything is simulated or written.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from seasnake.mission.recording import plain_json, write_atomic
+from seasnake.mission.recording import write_atomic
 from seasnake.mission.runner import Progress, RunResult, run_mission
 from seasnake.mission.settings import RunnerSettings
 from seasnake.mission.spec import MissionSpec
@@ -116,8 +115,3 @@ def execute_run(
         reason = err if status == RunStatus.COMPLETED else f"{reason or status}; {err}"
         status = RunStatus.FAILED
     return ExecutedRun(result, status, reason, summary, tuple(files), err)
-
-
-def summary_text(summary: dict) -> bytes:
-    """summary.json of a summary dict alone (NaN/inf as null)."""
-    return json.dumps(plain_json(summary), indent=1).encode()
