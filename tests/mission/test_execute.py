@@ -67,7 +67,9 @@ def test_a_run_whose_exports_fail_is_failed_with_its_recording_and_summary(tmp_p
 
 def test_planning_errors_are_raised_before_anything_is_written(tmp_path, robot):
     spec = parse_mission({"version": 1, "segments": [{"type": "wall_mapping"}]})
-    with pytest.raises(Exception, match=r"segments\[0\] \(wall_mapping\)"):
+    from seasnake.mission.errors import MissionRunError
+
+    with pytest.raises(MissionRunError, match=r"segments\[0\] \(wall_mapping\): wall mapping needs the terrain's wall sidecar"):
         execute_run(spec, World(), tmp_path / "out", robot=robot)
     assert not (tmp_path / "out").exists()
 
