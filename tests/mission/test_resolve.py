@@ -144,3 +144,25 @@ def test_run_mission_uses_the_resolver_it_is_given(seeded, robot):
         run_mission(joystick(terrain=str(REPO / "terrain" / "pipeline.ply")), resolver=StoreResolver(store), robot=robot)
     res = run_mission(joystick(terrain="pipeline"), resolver=StoreResolver(store), robot=robot)
     assert res.status == "completed" and res.recording.meta["terrain"] == "pipeline"
+
+
+def test_a_sidecar_face_range_past_the_mesh_fails_at_resolve_naming_the_file_and_field(tmp_path, robot):
+    """As seasnake run resolves and plans: a pipe face range beyond the mesh is a SidecarError
+    naming the sidecar file and field, not an IndexError in the planner."""
+    import json
+    import shutil
+
+    from seasnake.mission.plan import plan_mission
+    from seasnake.mission.spec import load_mission
+    from seasnake.mission.world import resolve_terrain
+    from seasnake.paths import MISSIONS_DIR, REPO_DIR
+    from seasnake.world.sidecar import SidecarError
+
+    (tmp_path / "terrain").mkdir()
+    shutil.copy(REPO_DIR / "terrain" / "pipeline.ply", tmp_path / "terrain" / "pipeline.ply")
+    doc = json.loads((REPO_DIR / "terrain" / "pipeline.json").read_text())
+    doc["pipe"]["face_index_range"] = [0, 10**7]
+    (tmp_path / "terrain" / "pipeline.json").write_text(json.dumps(doc))
+    spec = load_mission(MISSIONS_DIR / "pipeline_inspection.yaml")
+    with pytest.raises(SidecarError, match=r"sidecar 'pipeline.json': pipe.face_index_range: faces up to 10000000 in a mesh of"):
+        plan_mission(spec, resolve_terrain(spec, tmp_path), robot)

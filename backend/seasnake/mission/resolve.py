@@ -129,7 +129,7 @@ class FileResolver:
             return World()
         terrain = load_terrain_file(path, up=spec.terrain_up)
         side = path.with_suffix(".json")
-        return World(terrain, load_sidecar(side) if side.is_file() else None, str(path))
+        return World(terrain, load_sidecar(side, len(terrain.mesh.faces)) if side.is_file() else None, str(path))
 
     def robot(self, spec: MissionSpec) -> RobotModel:
         return _model(self.robot_spec(spec), spec)
@@ -188,7 +188,8 @@ class StoreResolver:
         tid = self.terrain_id(spec.terrain)
         t = self.store.get_terrain(tid)
         side = self.store.terrain_sidecar(tid)
-        return World(self.store.load_terrain(tid), None if side is None else parse_sidecar(side, t["filename"]), t["name"])
+        terrain = self.store.load_terrain(tid)
+        return World(terrain, None if side is None else parse_sidecar(side, t["filename"], len(terrain.mesh.faces)), t["name"])
 
     def robot(self, spec: MissionSpec) -> RobotModel:
         return bundled_model(spec)

@@ -401,14 +401,9 @@ def _sidecar_kind(sidecar: dict, filename: str, n_faces: int | None = None) -> s
     """'wall' or 'pipeline': the kind of a sidecar that parses (``world.sidecar``) and, given the
     mesh's face count, whose face index ranges lie in the mesh; StoreError naming the field."""
     try:
-        side = parse_sidecar(sidecar, filename)
+        return parse_sidecar(sidecar, filename, n_faces).kind
     except SidecarError as exc:
         raise StoreError(str(exc)) from None
-    part = side.wall or side.pipe
-    if n_faces is not None and part.faces.stop > n_faces:
-        field = "face.face_index_range" if side.wall is not None else "pipe.face_index_range"
-        raise StoreError(f"sidecar {filename!r}: {field}: faces up to {part.faces.stop} in a mesh of {n_faces} faces")
-    return side.kind
 
 
 def _terrain_row(r: sqlite3.Row) -> dict:

@@ -183,7 +183,7 @@ def _world_of(job: dict, spec):
         t["path"], t["filename"], up=t["up"], scale=t["scale"], max_triangles=t["max_triangles"]
     )
     side = t["sidecar"]
-    return World(terrain, None if side is None else parse_sidecar(side, t["filename"]), t["label"])
+    return World(terrain, None if side is None else parse_sidecar(side, t["filename"], len(terrain.mesh.faces)), t["label"])
 
 
 class _RunGone(BaseException):

@@ -138,9 +138,10 @@ class _Reader:
         return FaceRange(int(v[0]), int(v[1]))
 
 
-def parse_sidecar(doc: Any, source: str = "sidecar") -> TerrainSidecar:
+def parse_sidecar(doc: Any, source: str = "sidecar", n_faces: int | None = None) -> TerrainSidecar:
     """The TerrainSidecar of a parsed JSON document; ``source`` (the file name) is named in
-    every SidecarError. A wall sidecar has a ``face`` block, a pipeline one ``centreline_ned_m``."""
+    every SidecarError. A wall sidecar has a ``face`` block, a pipeline one ``centreline_ned_m``.
+    Given ``n_faces`` (the mesh's face count), its face index range must lie in the mesh."""
     r = _Reader(doc, source)
     name = str(doc.get("name", Path(source).stem))
     wall = pipe = None
@@ -169,14 +170,17 @@ def parse_sidecar(doc: Any, source: str = "sidecar") -> TerrainSidecar:
     bed = r.number("seabed_depth_m")
     if top is not None and not top < bed:
         raise SidecarError(source, "top_depth_m", f"must be above the seabed ({bed:g} m), got {top:g}")
+    part, field = (wall, "face.face_index_range") if wall is not None else (pipe, "pipe.face_index_range")
+    if n_faces is not None and part.faces.stop > n_faces:
+        raise SidecarError(source, field, f"faces up to {part.faces.stop} in a mesh of {n_faces} faces")
     return TerrainSidecar(source, name, bed, top, wall, pipe, copy.deepcopy(dict(doc)))
 
 
-def load_sidecar(path: str | Path) -> TerrainSidecar:
-    """The sidecar file ``path`` (JSON), errors naming the file."""
+def load_sidecar(path: str | Path, n_faces: int | None = None) -> TerrainSidecar:
+    """The sidecar file ``path`` (JSON), errors naming the file (``n_faces``: as parse_sidecar)."""
     p = Path(path)
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise SidecarError(p.name, "(document)", f"not valid JSON: {exc}") from None
-    return parse_sidecar(doc, p.name)
+    return parse_sidecar(doc, p.name, n_faces)
